@@ -1,0 +1,1 @@
+"""Experiment -> scene, comparison, batch runs (see docs/bridge.md)."""

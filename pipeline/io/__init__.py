@@ -1,0 +1,1 @@
+"""Readers for high-speed recordings and their metadata (see docs/io.md)."""

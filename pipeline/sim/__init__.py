@@ -1,0 +1,1 @@
+"""Dynamic planar elastica coupled to a quasi-static drop (see docs/sim.md)."""

@@ -1,0 +1,1 @@
+"""Synthetic recordings with ground truth (see docs/synth.md)."""

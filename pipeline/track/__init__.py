@@ -1,0 +1,1 @@
+"""Measurements from recordings: drop, contact lines, strip centreline (see docs/track.md)."""
