@@ -1,0 +1,346 @@
+"""Contact lines: where the drop's free surface meets the strip's wet face.
+
+After impact the drop's outline is the half-way iso-contour of the feature
+map (marching squares, sub-pixel) around the drop, with holes (the bright
+refraction spot) filled.  Outline points that lie on the strip's upper side
+and clear of the strip band are the free surface.  A circle is fitted to them
+(the quasi-static drop's interface is a circular arc, physics.md section 4)
+with outlier rejection; the contact lines are the two intersections of that
+circle with the wet face (the centreline offset by h/2 along the normal)
+that bracket the wet zone, as arc lengths along the centreline.  Where the
+circle fit is poor, the contact lines fall back to the ends of the dark run
+just above the face, extrapolated to the face.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from scipy import ndimage
+from scipy.spatial import cKDTree
+from skimage.measure import find_contours
+
+from pipeline.track.drop import fit_circle_robust
+from pipeline.track.image import sample
+from pipeline.track.strip import arc_length, tangents_normals
+
+
+@dataclass
+class ContactResult:
+    """Contact lines of one frame (px along the centreline, image axes).
+
+    Attributes
+    ----------
+    s_left, s_right : float
+        Arc lengths of the contact lines, px from the strip's left end.
+    circle : tuple (x, y, r) or None
+        Circle fitted to the free surface.
+    centroid : tuple (x, y) or None
+        Centroid of the drop's silhouette (strip excluded).
+    method : str
+        "circle" or "run".
+    """
+
+    s_left: float
+    s_right: float
+    circle: tuple | None
+    centroid: tuple | None
+    method: str
+
+
+def drop_outline(feature: np.ndarray, level: float, box: tuple[int, int, int, int],
+                 seed: tuple[float, float] | None = None):
+    """Sub-pixel outline of the dark region around ``seed`` inside a box.
+
+    Parameters
+    ----------
+    feature : ndarray, shape (H, W), float32
+    level : float
+        Iso-level (half the drop's rim level).
+    box : (y0, y1, x0, x1)
+        Region of interest, pixel indices.
+    seed : (x, y), optional
+        A point inside the drop: only the connected region containing it
+        (or nearest to it) is traced.
+
+    Returns
+    -------
+    points : ndarray, shape (n, 2), (x, y) px
+    mask : ndarray, shape (y1-y0, x1-x0), bool
+        The traced region, holes filled.
+    """
+    y0, y1, x0, x1 = box
+    roi = feature[y0:y1, x0:x1]
+    mask = roi > level
+    lab, n = ndimage.label(mask)
+    if n == 0:
+        return np.empty((0, 2)), mask
+    if seed is not None:
+        sx, sy = int(round(seed[0])) - x0, int(round(seed[1])) - y0
+        keep = 0
+        if 0 <= sy < roi.shape[0] and 0 <= sx < roi.shape[1]:
+            keep = lab[sy, sx]
+        if keep == 0:
+            sizes = ndimage.sum(mask, lab, index=np.arange(1, n + 1))
+            keep = int(np.argmax(sizes)) + 1
+    else:
+        sizes = ndimage.sum(mask, lab, index=np.arange(1, n + 1))
+        keep = int(np.argmax(sizes)) + 1
+    region = lab == keep
+    filled = ndimage.binary_fill_holes(region)
+    holes = filled & ~region
+    work = np.where(region | ndimage.binary_dilation(holes, iterations=1) & filled, roi, 0.0)
+    work = np.where(holes, max(float(level) * 2, 1.0), work)
+    # pad so contours close at the box edges
+    padded = np.pad(work, 1, constant_values=0.0)
+    cs = find_contours(padded, level)
+    if not cs:
+        return np.empty((0, 2)), filled
+    pts = np.vstack(cs)
+    # (row, col) -> (x, y) in the full image
+    return np.column_stack([pts[:, 1] - 1 + x0, pts[:, 0] - 1 + y0]), filled
+
+
+def outline_rays(feature: np.ndarray, seed: tuple[float, float], radius: float, level: float,
+                 band: np.ndarray, n_rays: int = 128, step: float = 0.35, clearance: float = 1.5) -> np.ndarray:
+    """Sub-pixel points of the drop's free surface along rays from an inner point.
+
+    Each ray is scanned from outside inwards (a bright refraction spot inside
+    the drop is harmless): its edge is the outermost crossing of ``level``
+    before the ray meets the strip band, at least ``clearance`` px before it.
+    Rays with no such crossing (they run through the wet zone into the strip)
+    are dropped.
+
+    Parameters
+    ----------
+    feature : ndarray, shape (H, W), float32
+    seed : (x, y)
+        A point inside the drop, px.
+    radius : float
+        Drop size, px (the rays reach 2.3 radius).
+    level : float
+        Iso-level (half the drop's level).
+    band : ndarray, shape (H, W), uint8
+        Non-zero on the strip (dilated by a pixel or so).
+
+    Returns
+    -------
+    ndarray, shape (n, 2): (x, y) px.
+    """
+    h, w = feature.shape
+    ang = np.linspace(0, 2 * np.pi, n_rays, endpoint=False)
+    radii = np.arange(0.1 * radius, 2.3 * radius + 3, step)
+    px = seed[0] + np.cos(ang)[:, None] * radii[None, :]
+    py = seed[1] + np.sin(ang)[:, None] * radii[None, :]
+    prof = sample(feature, px, py, fill=0.0)
+    ix = np.clip(np.rint(px).astype(np.intp), 0, w - 1)
+    iy = np.clip(np.rint(py).astype(np.intp), 0, h - 1)
+    inb = band[iy, ix] > 0
+    outside = (px < 0) | (px > w - 1) | (py < 0) | (py > h - 1)
+    stop = inb | outside
+    k = radii.size
+    jb = np.where(stop.any(axis=1), np.argmax(stop, axis=1), k)
+    above = prof >= level
+    trans = above[:, :-1] & ~above[:, 1:]
+    jj = np.arange(k - 1)[None, :]
+    clear_i = int(np.ceil(clearance / step))
+    trans &= jj < (jb[:, None] - clear_i)
+    # a ray that meets the image border before its edge is clipped
+    trans &= ~(outside.any(axis=1)[:, None] & (jb[:, None] < k))
+    ok = trans.any(axis=1)
+    j = (k - 2) - np.argmax(trans[:, ::-1], axis=1)
+    rows = np.nonzero(ok)[0]
+    j = j[ok]
+    p0 = prof[rows, j]
+    p1 = prof[rows, j + 1]
+    den = np.where(np.abs(p0 - p1) < 1e-9, 1e-9, p0 - p1)
+    f = np.clip((p0 - level) / den, 0.0, 1.0)
+    r = radii[j] + f * step
+    a = ang[rows]
+    return np.column_stack([seed[0] + np.cos(a) * r, seed[1] + np.sin(a) * r])
+
+
+def project(points: np.ndarray, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Arc length and signed normal offset of points relative to a chain.
+
+    Parameters
+    ----------
+    points : ndarray, shape (n, 2)
+    nodes : ndarray, shape (M, 2)
+
+    Returns
+    -------
+    s : ndarray, shape (n,)
+        Arc length of the foot point, px.
+    d : ndarray, shape (n,)
+        Offset along the (upper-face) normal, px.
+    """
+    s_nodes = arc_length(nodes)
+    t, q = tangents_normals(nodes)
+    tree = cKDTree(nodes)
+    _, idx = tree.query(points)
+    rel = points - nodes[idx]
+    s = s_nodes[idx] + np.einsum("ij,ij->i", rel, t[idx])
+    d = np.einsum("ij,ij->i", rel, q[idx])
+    return s, d
+
+
+def circle_face_crossings(circle: tuple[float, float, float], nodes: np.ndarray, half: float,
+                          s_mid: float, prev: tuple[float, float] | None = None) -> tuple[float, float] | None:
+    """Arc lengths where a circle crosses the wet face, on either side of ``s_mid``.
+
+    Parameters
+    ----------
+    circle : (x, y, r) px
+    nodes : ndarray, shape (M, 2)
+        Centreline.
+    half : float
+        Half thickness (the face is the centreline offset by ``half`` along the normal), px.
+    s_mid : float
+        An arc length inside the wet zone, px.
+    prev : (s_left, s_right), optional
+        The previous frame's contact lines: the crossings nearest to them are
+        taken (continuity).  Without it, the crossings nearest to ``s_mid``.
+
+    Returns
+    -------
+    (s_left, s_right) px, or None when the circle does not cross the face on both sides.
+    """
+    s = arc_length(nodes)
+    _, q = tangents_normals(nodes)
+    face = nodes + half * q
+    g = np.hypot(face[:, 0] - circle[0], face[:, 1] - circle[1]) - circle[2]
+    sign = g < 0
+    i = np.nonzero(sign[:-1] != sign[1:])[0]
+    if i.size < 2:
+        return None
+    g0, g1 = g[i], g[i + 1]
+    f = g0 / (g0 - g1)
+    sc = s[i] + f * (s[i + 1] - s[i])
+    left = sc[sc < s_mid]
+    right = sc[sc > s_mid]
+    if left.size == 0 or right.size == 0:
+        return None
+    if prev is None:
+        return float(left.max()), float(right.min())
+    return float(left[np.argmin(np.abs(left - prev[0]))]), float(right[np.argmin(np.abs(right - prev[1]))])
+
+
+def run_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, level: float,
+                 offsets: tuple, s_mid: float) -> tuple[float, float] | None:
+    """Contact lines from the dark run just above the face, extrapolated to it.
+
+    For each offset d, the run of nodes where the feature map at
+    ``node + (half + d) q`` exceeds ``level`` and that contains ``s_mid`` gives
+    two sub-pixel ends; a straight line through the ends against d is
+    extrapolated to d = 0 (the face).
+    """
+    s = arc_length(nodes)
+    _, q = tangents_normals(nodes)
+    ls, rs, ds = [], [], []
+    k0 = int(np.clip(np.searchsorted(s, s_mid), 0, s.size - 1))
+    for d in offsets:
+        p = nodes + (half + d) * q
+        v = sample(feature, p[:, 0], p[:, 1], fill=0.0)
+        dark = v > level
+        if not dark[k0]:
+            ins = np.nonzero(dark)[0]
+            if ins.size == 0:
+                continue
+            k = int(ins[np.argmin(np.abs(ins - k0))])
+            if abs(k - k0) > 5:
+                continue
+        else:
+            k = k0
+        a = k
+        while a > 0 and dark[a - 1]:
+            a -= 1
+        b = k
+        while b < s.size - 1 and dark[b + 1]:
+            b += 1
+        if a == 0 or b == s.size - 1:
+            continue
+
+        def cross(i0, i1):
+            v0, v1 = v[i0] - level, v[i1] - level
+            f = v0 / (v0 - v1) if v0 != v1 else 0.5
+            return s[i0] + f * (s[i1] - s[i0])
+
+        ls.append(cross(a - 1, a))
+        rs.append(cross(b, b + 1))
+        ds.append(d)
+    if not ds:
+        return None
+    if len(ds) == 1:
+        return ls[0], rs[0]
+    ds = np.asarray(ds)
+    pl = np.polyfit(ds, ls, 1)
+    pr = np.polyfit(ds, rs, 1)
+    return float(pl[1]), float(pr[1])
+
+
+def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_level: float,
+                     s_mid: float, seed: tuple[float, float], radius: float, offsets: tuple,
+                     outlier_sigma: float = 3.0, prev: tuple[float, float] | None = None) -> ContactResult | None:
+    """Contact lines of one frame after impact.
+
+    Parameters
+    ----------
+    feature : ndarray, shape (H, W), float32
+    nodes : ndarray, shape (M, 2)
+        The frame's strip centreline, px.
+    half : float
+        Half thickness of the strip, px.
+    rim_level : float
+        Feature level of the drop's body.
+    s_mid : float
+        Arc length inside the wet zone (previous frame's middle), px.
+    seed : (x, y)
+        A point inside the drop (previous centroid or circle centre).
+    radius : float
+        Drop size (the falling drop's radius), px; sets the search box.
+    offsets : tuple of float
+        Probe offsets for the fallback method, px.
+    prev : (s_left, s_right), optional
+        The previous frame's contact lines (continuity).
+
+    Returns
+    -------
+    ContactResult or None when no drop is attached to the strip.
+    """
+    h, w = feature.shape
+    level = 0.5 * rim_level
+    band = np.zeros((h, w), np.uint8)
+    cv2.polylines(band, [np.rint(nodes * 16).astype(np.int32).reshape(-1, 1, 2)], False, 1,
+                  thickness=max(1, int(round(2 * half + 2))), lineType=cv2.LINE_8, shift=4)
+    pts = outline_rays(feature, seed, radius, level, band)
+    circle = None
+    centroid = None
+    result = None
+    if pts.shape[0] >= 12:
+        cx, cy, cr, keep = fit_circle_robust(pts[:, 0], pts[:, 1], outlier_sigma)
+        res = np.hypot(pts[keep, 0] - cx, pts[keep, 1] - cy) - cr
+        rms = float(np.sqrt(np.mean(res ** 2)))
+        if np.isfinite(cr) and cr < 20 * radius and rms < 0.5 + 0.02 * radius:
+            circle = (cx, cy, cr)
+            cr_pair = circle_face_crossings(circle, nodes, half, s_mid, prev)
+            if cr_pair is not None:
+                result = ContactResult(cr_pair[0], cr_pair[1], circle, None, "circle")
+        # centroid of the drop's outline: the free surface and the wet face
+        free = pts[keep]
+        if result is not None:
+            s_all = arc_length(nodes)
+            _, q = tangents_normals(nodes)
+            wet = (s_all >= result.s_left) & (s_all <= result.s_right)
+            face = nodes[wet] + half * q[wet]
+            free = np.vstack([free, face]) if face.size else free
+        centroid = (float(free[:, 0].mean()), float(free[:, 1].mean()))
+    if result is None:
+        pair = run_contacts(feature, nodes, half, level, offsets, s_mid)
+        if pair is None:
+            return None
+        result = ContactResult(pair[0], pair[1], circle, None, "run")
+    result.centroid = centroid
+    return result

@@ -1,0 +1,277 @@
+"""The falling drop: rough detection and a sub-pixel circle fit of its outline.
+
+The outline is found along rays cast from a rough centre: on each ray the
+feature profile (``F``, see :mod:`pipeline.track.image`) is scanned from the
+outside inwards and the edge is where it first reaches half-way between the
+outside level and the drop's rim level.  Scanning from outside makes the
+bright refraction spot in a backlit drop harmless; rays whose outer part
+leaves the image or meets a masked zone (the strip, the support and what lies
+below it, where a shiny support shows the drop's reflection) are dropped.  A
+circle is fitted to the edge points (algebraic fit, then geometric
+Gauss-Newton) with robust outlier rejection (dust specks touching the drop).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from pipeline.track.image import sample
+
+
+@dataclass
+class Circle:
+    """A fitted circle, pixels (x column, y row).
+
+    Attributes
+    ----------
+    x, y, r : float
+        Centre and radius.
+    n_used : int
+        Edge points kept by the robust fit.
+    n_rays : int
+        Rays cast.
+    rms : float
+        RMS geometric residual of the kept points, px.
+    clipped : bool
+        True when rays had to be dropped because they left the image.
+    """
+
+    x: float
+    y: float
+    r: float
+    n_used: int
+    n_rays: int
+    rms: float
+    clipped: bool = False
+
+
+def fit_circle_algebraic(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:
+    """Kasa algebraic circle fit (linear least squares).
+
+    Parameters
+    ----------
+    x, y : ndarray, shape (n,), n >= 3, px
+
+    Returns
+    -------
+    (xc, yc, r) : floats, px
+    """
+    mx, my = x.mean(), y.mean()
+    u, v = x - mx, y - my
+    a = np.column_stack([u, v, np.ones_like(u)])
+    b = u * u + v * v
+    sol, *_ = np.linalg.lstsq(a, b, rcond=None)
+    xc, yc = sol[0] / 2, sol[1] / 2
+    r = np.sqrt(max(sol[2] + xc * xc + yc * yc, 1e-12))
+    return float(xc + mx), float(yc + my), float(r)
+
+
+def fit_circle_geometric(x: np.ndarray, y: np.ndarray, start: tuple[float, float, float],
+                         iterations: int = 8) -> tuple[float, float, float]:
+    """Geometric circle fit (minimises the orthogonal distances), Gauss-Newton.
+
+    Parameters
+    ----------
+    x, y : ndarray, shape (n,), px
+    start : (xc, yc, r)
+        Initial guess, e.g. from :func:`fit_circle_algebraic`.
+    """
+    xc, yc, r = start
+    for _ in range(iterations):
+        dx, dy = x - xc, y - yc
+        d = np.hypot(dx, dy)
+        d = np.where(d < 1e-9, 1e-9, d)
+        res = d - r
+        jac = np.column_stack([-dx / d, -dy / d, -np.ones_like(d)])
+        step, *_ = np.linalg.lstsq(jac, -res, rcond=None)
+        xc, yc, r = xc + step[0], yc + step[1], r + step[2]
+        if np.max(np.abs(step)) < 1e-6:
+            break
+    return float(xc), float(yc), float(abs(r))
+
+
+def fit_circle_robust(x: np.ndarray, y: np.ndarray, outlier_sigma: float = 3.0,
+                      rounds: int = 3) -> tuple[float, float, float, np.ndarray]:
+    """Algebraic + geometric circle fit with iterative outlier rejection.
+
+    Returns
+    -------
+    (xc, yc, r, keep) with keep a boolean mask of the points used.
+    """
+    keep = np.ones(x.size, bool)
+    c = fit_circle_algebraic(x, y)
+    c = fit_circle_geometric(x, y, c)
+    for _ in range(rounds):
+        res = np.hypot(x - c[0], y - c[1]) - c[2]
+        mad = 1.4826 * np.median(np.abs(res[keep] - np.median(res[keep])))
+        new = np.abs(res - np.median(res[keep])) <= max(outlier_sigma * mad, 0.05)
+        if new.sum() < 6 or np.array_equal(new, keep):
+            keep = new if new.sum() >= 6 else keep
+            break
+        keep = new
+        c = fit_circle_geometric(x[keep], y[keep], c)
+    c = fit_circle_geometric(x[keep], y[keep], c)
+    return c[0], c[1], c[2], keep
+
+
+def rough_drop(feature: np.ndarray, allowed: np.ndarray, min_radius_px: float = 4.0,
+               level: float = 0.5) -> tuple[float, float, float] | None:
+    """Rough drop position: the largest compact blob of the feature map.
+
+    Parameters
+    ----------
+    feature : ndarray, shape (H, W), float32
+        Feature map (~1 on the drop).
+    allowed : ndarray, shape (H, W), bool
+        Where a drop may be (above the strip and support).
+    min_radius_px : float
+        Smaller blobs (dust) are ignored.
+    level : float
+        Threshold on the feature map, relative to its 99.5th percentile in ``allowed``.
+
+    Returns
+    -------
+    (x, y, r) rough centre and radius in px, or None when no blob qualifies.
+    """
+    vals = feature[allowed]
+    if vals.size == 0:
+        return None
+    top = float(np.percentile(vals, 99.9))
+    if top < 0.08:
+        return None
+    mask = ((feature > level * top) & allowed).astype(np.uint8)
+    n, labels, stats, cent = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    best = None
+    for i in range(1, n):
+        x0, y0, w, h, area = stats[i]
+        r_box = 0.25 * (w + h)
+        if r_box < min_radius_px:
+            continue
+        # compactness: a disc fills pi/4 of its bounding box (holes allowed: bright spot)
+        fill = area / max(1.0, w * h)
+        if fill < 0.3 or max(w, h) > 3.0 * max(1, min(w, h)) + 4:
+            continue
+        if best is None or area > best[0]:
+            best = (area, x0 + w / 2.0 - 0.5, y0 + h / 2.0 - 0.5, r_box, (x0, y0, w, h))
+    if best is None:
+        return None
+    _, xc, yc, r, (x0, y0, w, h) = best
+    # a drop cut by the image's top edge: its width gives the radius
+    if y0 == 0 and h < w:
+        r = w / 2.0
+        yc = y0 + h - 0.5 - r
+    return float(xc), float(yc), float(r)
+
+
+def ray_edges(feature: np.ndarray, xc: float, yc: float, r: float, n_rays: int, step: float,
+              blocked: np.ndarray | None = None, rim_level: float | None = None
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, bool]:
+    """Sub-pixel outline points of a dark disc along rays from a centre.
+
+    Parameters
+    ----------
+    feature : ndarray, shape (H, W), float32
+    xc, yc, r : float
+        Rough centre and radius, px.
+    n_rays : int
+    step : float
+        Sampling step along a ray, px.
+    blocked : ndarray, shape (H, W), bool, optional
+        Zones a ray's outer part must not touch (strip, support, reflection).
+    rim_level : float, optional
+        The drop's feature level just inside its outline; estimated when None.
+
+    Returns
+    -------
+    ex, ey : ndarray, shape (n_valid,)
+        Edge points, px.
+    angles : ndarray, shape (n_valid,)
+        Angle of each ray, rad.
+    rim : float
+        Rim level used.
+    clipped : bool
+        True when some rays left the image.
+    """
+    h, w = feature.shape
+    ang = np.linspace(0, 2 * np.pi, n_rays, endpoint=False)
+    ca, sa = np.cos(ang), np.sin(ang)
+    r_in, r_out = 0.55 * r, 1.45 * r + 3.0
+    radii = np.arange(r_in, r_out + step, step)
+    px = xc + ca[:, None] * radii[None, :]
+    py = yc + sa[:, None] * radii[None, :]
+    prof = sample(feature, px, py, fill=0.0)
+    outside = radii > 1.15 * r + 1.5
+    inside = (radii > 0.7 * r) & (radii < 0.95 * r - 1.0)
+    # a ray whose edge region leaves the image is unusable (the drop is cut by the border)
+    near = radii <= 1.1 * r + 2.0
+    offimg = (px[:, near] < 0) | (px[:, near] > w - 1) | (py[:, near] < 0) | (py[:, near] > h - 1)
+    valid = ~offimg.any(axis=1)
+    clipped = not bool(valid.all())
+    if blocked is not None:
+        ox = np.clip(np.rint(px[:, radii > 0.85 * r]).astype(int), 0, w - 1)
+        oy = np.clip(np.rint(py[:, radii > 0.85 * r]).astype(int), 0, h - 1)
+        valid &= ~np.any(blocked[oy, ox], axis=1)
+    if valid.sum() < 6:
+        return np.empty(0), np.empty(0), np.empty(0), 0.0, clipped
+    prof = prof[valid]
+    out_lvl = np.median(prof[:, outside], axis=1)
+    if rim_level is None:
+        rim_level = float(np.median(prof[:, inside])) if inside.any() else 1.0
+    mid = 0.5 * (out_lvl + rim_level)
+    above = prof >= mid[:, None]
+    # crossings between sample j and j+1 where inner is above mid and outer below
+    cross = above[:, :-1] & ~above[:, 1:]
+    j = np.arange(radii.size - 1)
+    cand_r = radii[:-1] + step * 0.5
+    score = np.where(cross, np.abs(cand_r[None, :] - r), np.inf)
+    jbest = np.argmin(score, axis=1)
+    ok = np.isfinite(score[np.arange(score.shape[0]), jbest])
+    rows = np.arange(score.shape[0])[ok]
+    jb = jbest[ok]
+    p0 = prof[rows, jb]
+    p1 = prof[rows, jb + 1]
+    frac = (p0 - mid[ok]) / np.where(p0 - p1 == 0, 1e-9, p0 - p1)
+    re = radii[jb] + np.clip(frac, 0, 1) * step
+    a = ang[valid][ok]
+    _ = j
+    return xc + np.cos(a) * re, yc + np.sin(a) * re, a, float(rim_level), clipped
+
+
+def fit_drop(feature: np.ndarray, guess: tuple[float, float, float], n_rays: int = 128,
+             step: float = 0.25, iterations: int = 2, outlier_sigma: float = 3.0,
+             blocked: np.ndarray | None = None, rim_level: float | None = None) -> Circle | None:
+    """Sub-pixel circle fit of the drop's outline.
+
+    Parameters
+    ----------
+    feature : ndarray, shape (H, W), float32
+    guess : (x, y, r)
+        Rough centre and radius, px.
+    n_rays, step, iterations, outlier_sigma
+        See :class:`pipeline.track.settings.TrackSettings`.
+    blocked : ndarray, shape (H, W), bool, optional
+        Zones the rays' outer parts must avoid.
+    rim_level : float, optional
+        Known rim level of the drop (keeps the edge definition the same in
+        every frame).
+
+    Returns
+    -------
+    Circle or None when too few edge points were found.
+    """
+    xc, yc, r = guess
+    circ = None
+    for _ in range(iterations):
+        ex, ey, _, rim, clipped = ray_edges(feature, xc, yc, r, n_rays, step, blocked, rim_level)
+        if ex.size < 8:
+            return circ
+        cx, cy, cr, keep = fit_circle_robust(ex, ey, outlier_sigma)
+        if not (np.isfinite(cx) and np.isfinite(cy) and 0.3 * r < cr < 3 * r):
+            return circ
+        res = np.hypot(ex[keep] - cx, ey[keep] - cy) - cr
+        circ = Circle(cx, cy, cr, int(keep.sum()), n_rays, float(np.sqrt(np.mean(res ** 2))), clipped)
+        xc, yc, r = cx, cy, cr
+    return circ

@@ -1,0 +1,164 @@
+"""Image preparation: polarity, background, the feature map, sampling.
+
+Every later step works on the *feature map* ``F = 1 - I / B`` where ``I`` is a
+frame with the features made dark (a bright-on-dark recording is inverted
+first) and ``B`` the smooth background estimated from the first frame.  In a
+backlit image ``F`` is the opacity (0 on the background, near 1 on the drop
+and the strip) and does not depend on vignetting.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Normalizer:
+    """Turns raw frames into feature maps.
+
+    Attributes
+    ----------
+    full_scale : float
+        The largest raw value (``2**bit_depth - 1``).
+    invert : bool
+        True when the features are brighter than the background (front-lit).
+    background : ndarray, shape (H, W), float32
+        Background level of the (possibly inverted) frame, in [0, 1].
+    """
+
+    full_scale: float
+    invert: bool
+    background: np.ndarray
+
+    def __call__(self, frame: np.ndarray) -> np.ndarray:
+        """Feature map of one raw frame, shape (H, W), float32, ~0 background, ~1 features."""
+        img = frame.astype(np.float32) * np.float32(1.0 / self.full_scale)
+        if self.invert:
+            img = np.float32(1.0) - img
+        f = np.float32(1.0) - img / self.background
+        return f
+
+
+def detect_polarity(frame: np.ndarray, full_scale: float) -> bool:
+    """True when the features are bright on a dark background.
+
+    The background is the majority of the image: its level is the median.
+    Features are what departs most from it; the larger departure (1st vs 99th
+    percentile) gives the polarity.
+    """
+    x = frame.astype(np.float32).ravel()[:: max(1, frame.size // 200_000)] / full_scale
+    med = float(np.median(x))
+    lo, hi = np.percentile(x, [1.0, 99.0])
+    return (hi - med) > (med - lo)
+
+
+def estimate_background(img: np.ndarray, feature_px: float) -> np.ndarray:
+    """Smooth background of an image whose features are dark.
+
+    A grey closing (max then min filter) on a downsampled copy removes dark
+    features narrower than ``feature_px``; the result is blurred and brought
+    back to full size.
+
+    Parameters
+    ----------
+    img : ndarray, shape (H, W), float32 in [0, 1]
+    feature_px : float
+        Size of the largest dark feature to remove (the drop's diameter).
+
+    Returns
+    -------
+    ndarray, shape (H, W), float32, strictly positive
+    """
+    h, w = img.shape
+    k = 4
+    small = cv2.resize(img, (max(1, w // k), max(1, h // k)), interpolation=cv2.INTER_AREA)
+    size = int(np.ceil(feature_px / k)) * 2 + 3
+    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (size, size))
+    closed = cv2.dilate(small, kernel)
+    closed = cv2.erode(closed, kernel)
+    # the closing can overshoot next to bright spots: cap it by a high percentile
+    closed = cv2.GaussianBlur(closed, (0, 0), sigmaX=max(1.0, size / 4))
+    big = cv2.resize(closed, (w, h), interpolation=cv2.INTER_LINEAR)
+    floor = max(1e-3, float(np.percentile(img, 99)) * 0.05)
+    return np.maximum(big, floor).astype(np.float32)
+
+
+def make_normalizer(first: np.ndarray, full_scale: float, feature_px: float | None = None) -> Normalizer:
+    """Build the normalizer from the first frame(s) of a recording.
+
+    Parameters
+    ----------
+    first : ndarray, shape (H, W)
+        A raw frame (or the median of the first few).
+    full_scale : float
+        Largest raw value.
+    feature_px : float, optional
+        Size of the largest feature; default a third of the frame height.
+    """
+    invert = detect_polarity(first, full_scale)
+    img = first.astype(np.float32) / np.float32(full_scale)
+    if invert:
+        img = 1.0 - img
+    if feature_px is None:
+        feature_px = min(first.shape) / 3.0
+    bg = estimate_background(img, feature_px)
+    return Normalizer(full_scale=float(full_scale), invert=bool(invert), background=bg)
+
+
+def sample(img: np.ndarray, x: np.ndarray, y: np.ndarray, fill: float = np.nan) -> np.ndarray:
+    """Bilinear samples of ``img`` at sub-pixel points.
+
+    Parameters
+    ----------
+    img : ndarray, shape (H, W), float32
+    x, y : ndarray, any shape (same), pixel coordinates (column, row); pixel
+        centres at integers.
+    fill : float
+        Value outside the image.
+
+    Returns
+    -------
+    ndarray, shape of ``x``, float32
+    """
+    shp = np.shape(x)
+    mx = np.ascontiguousarray(np.asarray(x, np.float32).reshape(-1, 1))
+    my = np.ascontiguousarray(np.asarray(y, np.float32).reshape(-1, 1))
+    if mx.shape[0] == 0:
+        return np.zeros(shp, np.float32)
+    if mx.shape[0] > 32000:  # cv2.remap limits a map's dimension; fold it
+        n = mx.shape[0]
+        cols = 1024
+        rows = -(-n // cols)
+        pad = rows * cols - n
+        mx2 = np.pad(mx.ravel(), (0, pad), constant_values=-10).reshape(rows, cols)
+        my2 = np.pad(my.ravel(), (0, pad), constant_values=-10).reshape(rows, cols)
+        out = cv2.remap(img, mx2, my2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                        borderValue=float(fill) if np.isfinite(fill) else -1e30)
+        out = out.ravel()[:n]
+    else:
+        out = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                        borderValue=float(fill) if np.isfinite(fill) else -1e30).ravel()
+    if not np.isfinite(fill):
+        out = out.astype(np.float32)
+        out[out < -1e29] = np.nan
+    return out.reshape(shp)
+
+
+def frame_quality(frame: np.ndarray, full_scale: float) -> tuple[bool, float]:
+    """Whether a raw frame carries an image, and its saturated fraction.
+
+    Returns
+    -------
+    usable : bool
+        False for an (almost) uniform frame: all black, all white, blank.
+    saturated : float
+        Fraction of pixels at the full-scale value.
+    """
+    sub = frame[::2, ::2]
+    sat = float(np.count_nonzero(sub >= full_scale)) / sub.size
+    lo, hi = np.percentile(sub, [0.5, 99.5])
+    usable = (hi - lo) > 0.05 * full_scale and sat < 0.5
+    return bool(usable), sat

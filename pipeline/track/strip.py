@@ -1,0 +1,483 @@
+"""The strip's centreline: found at rest, then tracked frame to frame.
+
+The strip is a dark line about ``h`` pixels thick.  Its centreline is a chain
+of nodes evenly spaced in arc length.  Each frame, starting from the previous
+frame's chain, the feature map is sampled along every node's normal and the
+line's two edges are located at sub-pixel precision: each edge is the
+half-way crossing between the strip's level and the level just beyond it on
+that side.  Where both edges are clean the centre is their midpoint; where one
+side is hidden (the drop is attached there, the strip touches itself or lies
+on a dark support) the centre is the other edge moved by ``h/2``; where both
+are hidden the displacement is interpolated along the chain.  The two ends
+are found along the tangent.  The chain is then resampled evenly in arc
+length; the measured length gives the stretch, and the output is scaled to
+the known length L.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+from scipy.ndimage import gaussian_filter1d
+
+from pipeline.track.image import sample
+
+
+@dataclass
+class StripState:
+    """A tracked strip centreline (pixels, image axes: x column, y row down).
+
+    Attributes
+    ----------
+    nodes : ndarray, shape (M, 2)
+        Node positions (x, y), evenly spaced in arc length from the left end.
+    thickness : float
+        Apparent thickness h (distance between the half-way edges), px.
+    level : float
+        Feature level of the strip's core.
+    length : float
+        Measured centreline length, px.
+    observed : float
+        Fraction of nodes with at least one clean edge in the last update.
+    thickness_clean : bool
+        True when the thickness was measured with background on both sides
+        (False: next to a dark support; it is measured again once the strip
+        lifts off).
+    """
+
+    nodes: np.ndarray
+    thickness: float
+    level: float
+    length: float
+    observed: float = 1.0
+    thickness_clean: bool = True
+    rest_length: float | None = None
+    held: bool = False
+
+    def frame(self) -> tuple[np.ndarray, np.ndarray]:
+        """Unit tangents and normals of the nodes, each shape (M, 2).
+
+        The normal is the tangent turned towards the image's top for a strip
+        running left to right: it points to the strip's upper (wet) face.
+        """
+        return tangents_normals(self.nodes)
+
+
+def tangents_normals(nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit tangents and (upper-face) normals of a chain, each shape (M, 2)."""
+    t = np.gradient(nodes, axis=0)
+    n = np.hypot(t[:, 0], t[:, 1])
+    n = np.where(n < 1e-12, 1e-12, n)
+    t = t / n[:, None]
+    q = np.column_stack([t[:, 1], -t[:, 0]])
+    return t, q
+
+
+def arc_length(nodes: np.ndarray) -> np.ndarray:
+    """Cumulative arc length of a chain, shape (M,), px."""
+    d = np.hypot(*np.diff(nodes, axis=0).T)
+    return np.concatenate([[0.0], np.cumsum(d)])
+
+
+def resample(nodes: np.ndarray, m: int) -> np.ndarray:
+    """Chain resampled to ``m`` nodes evenly spaced in arc length, shape (m, 2)."""
+    s = arc_length(nodes)
+    u = np.linspace(0.0, s[-1], m)
+    return np.column_stack([np.interp(u, s, nodes[:, 0]), np.interp(u, s, nodes[:, 1])])
+
+
+@njit(cache=True)
+def _edges_kernel(prof, win_i, half_i, nb, reach_i, level, min_contrast):
+    """Edge search on normal profiles (see :func:`edges_along_normals`).
+
+    prof : (M, K) float32 profiles, centre at K // 2.  Returns fractional
+    indices of the upper (increasing index) and lower edges (NaN where hidden
+    or absent), the core level and the levels beyond each edge.
+    """
+    m, k = prof.shape
+    c = k // 2
+    top = np.full(m, np.nan)
+    bot = np.full(m, np.nan)
+    core = np.zeros(m)
+    out_t = np.zeros(m)
+    out_b = np.zeros(m)
+    lvl = level
+    if lvl < 0:
+        # median of the profiles' maxima near the centre
+        mx = np.empty(m)
+        for i in range(m):
+            best = -1e30
+            for j in range(max(0, c - win_i), min(k, c + win_i + 1)):
+                if prof[i, j] > best:
+                    best = prof[i, j]
+            mx[i] = best
+        lvl = np.median(mx)
+    for i in range(m):
+        j0 = c
+        if prof[i, c] <= 0.6 * lvl:
+            best = -1e30
+            for j in range(max(0, c - win_i), min(k, c + win_i + 1)):
+                if prof[i, j] > best:
+                    best = prof[i, j]
+                    j0 = j
+        core[i] = prof[i, j0]
+        if core[i] < 0.5 * lvl:
+            continue
+        for sign in (1, -1):
+            a = j0 + sign * (half_i + nb)
+            b = j0 + sign * (half_i + 2 * nb)
+            lo = max(0, min(a, b))
+            hi = min(k - 1, max(a, b))
+            acc = 0.0
+            cnt = 0
+            for j in range(lo, hi + 1):
+                acc += prof[i, j]
+                cnt += 1
+            out = acc / max(cnt, 1)
+            if sign > 0:
+                out_t[i] = out
+            else:
+                out_b[i] = out
+            if lvl - out <= min_contrast * lvl:
+                continue
+            mid = 0.5 * (lvl + out)
+            lim = j0 + sign * reach_i
+            j = j0 + sign
+            while 0 <= j < k and (j - lim) * sign <= 0:
+                if prof[i, j] < mid:
+                    p0 = prof[i, j - sign]
+                    p1 = prof[i, j]
+                    f = (p0 - mid) / (p0 - p1) if p0 != p1 else 0.5
+                    f = min(max(f, 0.0), 1.0)
+                    if sign > 0:
+                        top[i] = j - 1 + f
+                    else:
+                        bot[i] = j + 1 - f
+                    break
+                j += sign
+    return top, bot, core, out_t, out_b
+
+
+def _first_crossing(prof: np.ndarray, start: np.ndarray, mid: np.ndarray, direction: int,
+                    stop: np.ndarray) -> np.ndarray:
+    """Sub-sample index where each profile first falls below ``mid`` from ``start``.
+
+    Parameters
+    ----------
+    prof : ndarray, shape (M, K)
+    start : ndarray, shape (M,) int
+        Index to start from (inside the strip).
+    mid : ndarray, shape (M,)
+    direction : +1 or -1
+    stop : ndarray, shape (M,) int
+        Last index to look at (inclusive, in the search direction).
+
+    Returns
+    -------
+    ndarray, shape (M,), fractional index or NaN when there is no crossing.
+    """
+    m, k = prof.shape
+    j = np.arange(k)[None, :]
+    if direction > 0:
+        window = (j > start[:, None]) & (j <= stop[:, None])
+    else:
+        window = (j < start[:, None]) & (j >= stop[:, None])
+    below = (prof < mid[:, None]) & window
+    anyb = below.any(axis=1)
+    if direction > 0:
+        idx = np.argmax(below, axis=1)
+        prev = idx - 1
+    else:
+        idx = k - 1 - np.argmax(below[:, ::-1], axis=1)
+        prev = idx + 1
+    prev = np.clip(prev, 0, k - 1)
+    rows = np.arange(m)
+    p0 = prof[rows, prev]
+    p1 = prof[rows, idx]
+    den = np.where(np.abs(p0 - p1) < 1e-9, 1e-9, p0 - p1)
+    frac = np.clip((p0 - mid) / den, 0.0, 1.0)
+    out = prev + direction * frac
+    return np.where(anyb, out, np.nan)
+
+
+def edges_along_normals(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray,
+                        half: float, level: float, search: float, step: float = 0.5):
+    """Sub-pixel upper and lower edges of the strip along each node's normal.
+
+    Parameters
+    ----------
+    feature : ndarray, shape (H, W), float32
+    nodes, normals : ndarray, shape (M, 2)
+    half : float
+        Expected half thickness, px.
+    level : float or None
+        Strip core level; None: taken from each profile's maximum.
+    search : float
+        Search beyond the half thickness, px.
+    step : float
+        Sampling step along the normal, px.
+
+    Returns
+    -------
+    top, bot : ndarray, shape (M,)
+        Offsets (px, along the normal) of the upper and lower edges; NaN where
+        that edge is hidden or absent.
+    core : ndarray, shape (M,)
+        Core level found in each profile.
+    out_top, out_bot : ndarray, shape (M,)
+        Levels just beyond the expected edges.
+    """
+    nh = int(np.ceil((half + search + 4.0) / step))
+    u = np.arange(-nh, nh + 1) * step
+    px = nodes[:, 0:1] + normals[:, 0:1] * u[None, :]
+    py = nodes[:, 1:2] + normals[:, 1:2] * u[None, :]
+    prof = sample(feature, px, py, fill=0.0)
+    win_i = int(round((half + search) / step))
+    lvl = -1.0 if level is None else float(level)
+    top, bot, core, out_top, out_bot = _edges_kernel(prof, win_i, int(round(half / step)),
+                                                     int(round(2.5 / step)),
+                                                     int(round((2 * half + search) / step)), lvl, 0.2)
+    top = u[0] + top * step
+    bot = u[0] + bot * step
+    return top, bot, core, out_top, out_bot
+
+
+def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
+                 min_fraction: float = 0.15) -> StripState | None:
+    """Find the flat strip at rest in a feature map.
+
+    Parameters
+    ----------
+    feature : ndarray, shape (H, W), float32
+    drop_mask : ndarray, shape (H, W), bool, optional
+        Pixels to ignore (the drop).
+    min_fraction : float
+        The strip must span at least this fraction of the image width.
+
+    Returns
+    -------
+    StripState or None when no long horizontal dark line is found.
+    """
+    h, w = feature.shape
+    f = feature.copy()
+    if drop_mask is not None:
+        f[drop_mask] = 0.0
+    # the strip: the upper-most row band that is dark over a long run of columns
+    colmax = f.max(axis=0)
+    strong = colmax > 0.25
+    if strong.mean() < min_fraction:
+        return None
+    rowscore = np.percentile(np.where(strong[None, :], f, 0), 100 * (1 - 0.5 * strong.mean()), axis=1)
+    best = float(rowscore.max())
+    if best < 0.25:
+        return None
+    y_guess = float(np.argmax(rowscore))
+    half_guess = 1.5
+    xs = np.arange(w, dtype=float)
+    nodes = np.column_stack([xs, np.full(w, y_guess)])
+    normals = np.tile([0.0, -1.0], (w, 1))
+    top, bot, core, out_t, out_b = edges_along_normals(f, nodes, normals, half_guess, None, 4.0)
+    # the line: darker than what lies on both sides of it
+    level0 = float(np.percentile(core, 90))
+    present = (core - np.maximum(out_t, out_b)) > 0.15 * level0
+    both = np.isfinite(top) & np.isfinite(bot) & present
+    if both.sum() < min_fraction * w:
+        return None
+    width = top - bot
+    clean = both & (np.maximum(np.abs(out_t), np.abs(out_b)) < 0.15 * level0)
+    thick_clean = bool(clean.sum() >= min_fraction * w)
+    thick = float(np.median(width[clean if thick_clean else both]))
+    level = float(np.median(core[both]))
+    cy = np.where(both, y_guess - 0.5 * (top + bot), np.nan)
+    # the strip's extent: the longest run of columns where the line is present
+    runs = np.diff(np.concatenate([[0], present.astype(int), [0]]))
+    starts, ends = np.nonzero(runs == 1)[0], np.nonzero(runs == -1)[0]
+    longest = int(np.argmax(ends - starts))
+    c0, c1 = starts[longest], ends[longest] - 1
+    if (c1 - c0 + 1) < min_fraction * w:
+        return None
+    yline = float(np.nanmedian(cy[c0:c1 + 1]))
+    y0 = yline
+    # fit a straight line to the centre (the strip is flat at rest)
+    sel = np.arange(c0, c1 + 1)
+    sel = sel[np.isfinite(cy[sel])]
+    if sel.size >= 2:
+        a, b = np.polyfit(sel.astype(float), cy[sel], 1)
+    else:
+        a, b = 0.0, yline
+    # sub-pixel ends along the row
+    xl = _end_along_row(f, c0, a, b, level, -1)
+    xr = _end_along_row(f, c1, a, b, level, +1)
+    m = max(8, int(round(xr - xl)) + 1)
+    xs = np.linspace(xl, xr, m)
+    nodes = np.column_stack([xs, a * xs + b])
+    _ = y0
+    return StripState(nodes=nodes, thickness=thick, level=level, length=float(arc_length(nodes)[-1]),
+                      thickness_clean=thick_clean)
+
+
+def _end_along_row(f: np.ndarray, c: int, a: float, b: float, level: float, direction: int) -> float:
+    """Sub-pixel end of the line near column ``c`` (half-way crossing along the line)."""
+    xs = c + direction * np.arange(-6, 12, 0.25)
+    vals = sample(f, xs, a * xs + b, fill=0.0)
+    outside = float(np.median(vals[-12:]))
+    mid = 0.5 * (level + outside)
+    below = vals < mid
+    idx = np.nonzero(below & (np.arange(xs.size) > 8))[0]
+    if idx.size == 0:
+        return float(c)
+    i = idx[0]
+    p0, p1 = vals[i - 1], vals[i]
+    frac = (p0 - mid) / (p0 - p1) if p0 != p1 else 0.5
+    return float(xs[i - 1] + direction * 0.25 * frac)
+
+
+def find_ends(feature: np.ndarray, nodes: np.ndarray, level: float, search: float,
+              step: float = 0.25) -> tuple[float, float]:
+    """How far each end of the line lies beyond the chain's end nodes, px.
+
+    Samples along the tangent from a few px inside each end to ``search`` px
+    beyond it; the end is the half-way crossing between the line's level and
+    the level beyond.
+
+    Returns
+    -------
+    (ext_left, ext_right) : floats, px (negative: the end is inside the chain)
+    """
+    t, _ = tangents_normals(nodes)
+    out = []
+    for end, tan in ((nodes[0], -t[0]), (nodes[-1], t[-1])):
+        u = np.arange(-6.0, search + 6.0, step)
+        vals = sample(feature, end[0] + tan[0] * u, end[1] + tan[1] * u, fill=0.0)
+        outside = float(np.median(vals[u > search + 3]))
+        mid = 0.5 * (level + outside)
+        inside = u <= 0
+        if not (vals[inside] > mid).any():
+            out.append(0.0)
+            continue
+        start = int(np.nonzero(inside & (vals > mid))[0][-1])
+        rest = np.nonzero(vals[start:] < mid)[0]
+        if rest.size == 0:
+            out.append(float(u[-1]))
+            continue
+        i = start + int(rest[0])
+        p0, p1 = vals[i - 1], vals[i]
+        frac = (p0 - mid) / (p0 - p1) if p0 != p1 else 0.5
+        out.append(float(u[i - 1] + step * frac))
+    return out[0], out[1]
+
+
+def update_strip(feature: np.ndarray, state: StripState, search: float, iterations: int = 2,
+                 smooth: float = 1.0, single_max: float = 1.5) -> StripState:
+    """Track the centreline into a new frame, starting from ``state``.
+
+    Parameters
+    ----------
+    feature : ndarray, shape (H, W), float32
+    state : StripState
+        The previous frame's centreline (the prediction).
+    search : float
+        Normal search beyond the half thickness, px.
+    iterations : int
+        Rounds of (profiles, update, resampling).
+    smooth : float
+        Gaussian smoothing of the displacements along the chain, nodes.
+    single_max : float
+        Largest displacement (px) accepted from a node where only one edge
+        is seen.
+
+    Returns
+    -------
+    StripState
+        The new centreline (same node count), its measured length and the
+        fraction of nodes observed.
+    """
+    nodes = state.nodes.copy()
+    m = nodes.shape[0]
+    half = 0.5 * state.thickness
+    thickness = state.thickness
+    thickness_clean = state.thickness_clean
+    observed = 0.0
+    for _ in range(iterations):
+        _, q = tangents_normals(nodes)
+        top, bot, _, o_t, o_b = edges_along_normals(feature, nodes, q, half, state.level, search)
+        width = top - bot
+        if not thickness_clean:
+            clean = np.isfinite(width) & (np.maximum(np.abs(o_t), np.abs(o_b)) < 0.15 * state.level) \
+                & (np.abs(width - 2 * half) < 1.5)
+            if clean.mean() > 0.15:
+                thickness = float(np.median(width[clean]))
+                half = 0.5 * thickness
+                thickness_clean = True
+        both = np.isfinite(top) & np.isfinite(bot) & (np.abs(width - 2 * half) < max(1.0, 0.35 * half * 2))
+        c_both = 0.5 * (top + bot)
+        c_top = top - half
+        c_bot = bot + half
+        # one side only: pick the edge whose implied centre is nearest the prediction
+        use_top = np.isfinite(c_top) & (~np.isfinite(c_bot) | (np.abs(c_top) <= np.abs(c_bot)))
+        single = np.where(use_top, c_top, c_bot)
+        # a lone edge far from the prediction is more likely the drop's outline than the strip's
+        single = np.where(np.abs(single) <= single_max, single, np.nan)
+        delta = np.where(both, c_both, single)
+        w = np.where(both, 1.0, np.where(np.isfinite(single), 0.5, 0.0))
+        # the end nodes' normals cross the tip: not a clean profile
+        spacing = state.length / max(m - 1, 1)
+        tip = max(1, int(np.ceil(2 * half / spacing)))
+        w[:tip] = 0.0
+        w[-tip:] = 0.0
+        delta = np.where(np.isfinite(delta), delta, 0.0)
+        observed = float((w > 0).mean())
+        if observed < 0.05:
+            return StripState(nodes=state.nodes.copy(), thickness=state.thickness, level=state.level,
+                              length=state.length, observed=observed, thickness_clean=state.thickness_clean,
+                              rest_length=state.rest_length)
+        idx = np.arange(m)
+        okn = w > 0
+        if not okn.all():
+            filled = np.interp(idx, idx[okn], delta[okn])
+            # beyond the last observed nodes: linear extrapolation (a rotating arm)
+            obs_i = idx[okn]
+            nfit = max(3, int(round(12.0 / spacing)))
+            for end_sel, side in ((idx < obs_i[0], obs_i[:nfit]), (idx > obs_i[-1], obs_i[-nfit:])):
+                if end_sel.any() and side.size >= 2:
+                    a, b = np.polyfit(side.astype(float), delta[side], 1)
+                    filled[end_sel] = a * idx[end_sel] + b
+            delta = np.where(okn, delta, filled)
+            w = np.where(okn, w, 0.2)
+        if smooth > 0:
+            delta = gaussian_filter1d(delta * w, smooth, mode="nearest") / gaussian_filter1d(w, smooth, mode="nearest")
+        nodes = nodes + delta[:, None] * q
+        el, er = find_ends(feature, nodes, state.level, search)
+        el, er = float(np.clip(el, -search, search)), float(np.clip(er, -search, search))
+        t, _ = tangents_normals(nodes)
+        chain = np.vstack([nodes[0] - el * t[0], nodes[1:-1], nodes[-1] + er * t[-1]])
+        nodes = resample(chain, m)
+    length = float(arc_length(nodes)[-1])
+    held = False
+    ref = state.rest_length
+    if ref is not None and abs(length / ref - 1.0) > 0.03:
+        # an end was lost: hold the length, about the chain's middle
+        nodes = hold_length(nodes, ref)
+        length = ref
+        held = True
+    return StripState(nodes=nodes, thickness=thickness, level=state.level, length=length,
+                      observed=observed, thickness_clean=thickness_clean, rest_length=ref, held=held)
+
+
+def hold_length(nodes: np.ndarray, length: float) -> np.ndarray:
+    """The chain cut (or extended along its end tangents) to ``length`` about its middle."""
+    m = nodes.shape[0]
+    s = arc_length(nodes)
+    mid = 0.5 * s[-1]
+    u = np.linspace(mid - 0.5 * length, mid + 0.5 * length, m)
+    x = np.interp(u, s, nodes[:, 0])
+    y = np.interp(u, s, nodes[:, 1])
+    t, _ = tangents_normals(nodes)
+    lo, hi = u < 0, u > s[-1]
+    x[lo] = nodes[0, 0] + u[lo] * t[0, 0]
+    y[lo] = nodes[0, 1] + u[lo] * t[0, 1]
+    x[hi] = nodes[-1, 0] + (u[hi] - s[-1]) * t[-1, 0]
+    y[hi] = nodes[-1, 1] + (u[hi] - s[-1]) * t[-1, 1]
+    return np.column_stack([x, y])

@@ -1,0 +1,570 @@
+"""The per-recording tracker: frames in, summary and tables out.
+
+:func:`track_frames` works on any sequence of 2-D frames; :func:`track_recording`
+reads a recording and its metadata first.  See docs/track.md for the methods.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import pandas as pd
+
+from pipeline.errors import InputError, MeasurementError, ParameterError, PipelineError
+from pipeline.outputs import atomic_output_dir, write_json
+from pipeline.progress import progress as progress_bar
+from pipeline.track.contact import measure_contacts, project
+from pipeline.track.drop import Circle, fit_drop, rough_drop
+from pipeline.track.image import frame_quality, make_normalizer
+from pipeline.track.settings import TrackSettings
+from pipeline.track.strip import StripState, arc_length, measure_rest, resample, tangents_normals, update_strip
+from pipeline.track.trajectory import fit_ballistic, impact_instant
+
+FRAME_COLUMNS = ["frame", "time_s", "phase", "drop_x_mm", "drop_z_mm", "drop_radius_mm", "contact_left_mm",
+                 "contact_right_mm", "spreading_mm"]
+
+
+@dataclass
+class TrackResult:
+    """Measurements of one recording.
+
+    Attributes
+    ----------
+    summary : dict
+        The summary.json content (contracts.md keys plus extras).
+    frames : DataFrame
+        One row per frame, contracts.md frames.csv columns (+ extras).
+    centerline : DataFrame
+        ``frame, s_mm, x_mm, z_mm``: the centreline at evenly spaced arc lengths.
+    """
+
+    summary: dict
+    frames: pd.DataFrame
+    centerline: pd.DataFrame
+
+    def write(self, outdir: str | os.PathLike) -> Path:
+        """Write summary.json, frames.csv and centerline.csv atomically into ``outdir``."""
+        with atomic_output_dir(outdir) as tmp:
+            write_json(tmp / "summary.json", self.summary)
+            self.frames.to_csv(tmp / "frames.csv", index=False, float_format="%.6g")
+            self.centerline.to_csv(tmp / "centerline.csv", index=False, float_format="%.6g")
+        return Path(outdir)
+
+
+@dataclass
+class _Meta:
+    fps: float | None
+    mm_per_px: float | None
+    strip_length_mm: float | None
+    gravity_m_s2: float = 9.81
+    liquid_density_kg_m3: float = 998.0
+    surface_tension_n_m: float = 0.072
+    warnings: list = field(default_factory=list)
+
+
+def _meta_values(meta: Any) -> _Meta:
+    def get(key, default=None):
+        if meta is None:
+            return default
+        v = meta.get(key, default) if isinstance(meta, dict) else getattr(meta, key, default)
+        if v is None or (isinstance(v, float) and not math.isfinite(v)):
+            return default
+        return float(v)
+
+    return _Meta(fps=get("fps"), mm_per_px=get("mm_per_px"), strip_length_mm=get("strip_length_mm"),
+                 gravity_m_s2=get("gravity_m_s2", 9.81), liquid_density_kg_m3=get("liquid_density_kg_m3", 998.0),
+                 surface_tension_n_m=get("surface_tension_n_m", 0.072),
+                 warnings=list(getattr(meta, "warnings", []) or []) if not isinstance(meta, dict) else [])
+
+
+def track_recording(video_path: str | os.PathLike, meta: Any = None, settings: TrackSettings = TrackSettings(),
+                    progress: bool = False, overrides: dict | None = None) -> TrackResult:
+    """Track one recording.
+
+    Parameters
+    ----------
+    video_path : path-like
+        Any recording :func:`pipeline.io.open_recording` reads.
+    meta : RecordingMeta, dict, path-like or None
+        Metadata; None reads the sidecar beside the video; a path names a sidecar.
+    settings : TrackSettings
+    progress : bool
+        Show a "frames tracked" progress bar.
+    overrides : dict, optional
+        Values that win over the sidecar (``fps``, ``mm_per_px``).
+
+    Returns
+    -------
+    TrackResult
+
+    Raises
+    ------
+    InputError
+        Missing or unreadable video, no frame readable.
+    ParameterError
+        Metadata missing (fps, strip_length_mm) or invalid.
+    MeasurementError
+        No drop, no strip, fewer than 3 frames before impact, drop missing the strip.
+    """
+    from pipeline.io import load_metadata, open_recording
+
+    video_path = Path(video_path)
+    src = str(video_path)
+    if meta is None or isinstance(meta, (str, os.PathLike)):
+        meta = load_metadata(video_path, meta_path=meta, overrides=overrides)
+    elif overrides:
+        base = {k: getattr(meta, k, None) for k in ("fps", "mm_per_px", "strip_length_mm", "gravity_m_s2",
+                                                     "liquid_density_kg_m3", "surface_tension_n_m")} \
+            if not isinstance(meta, dict) else dict(meta)
+        base.update({k: v for k, v in overrides.items() if v is not None})
+        meta = base
+    m = _meta_values(meta)
+    warnings = [str(w) for w in m.warnings]
+    with open_recording(video_path) as rec:
+        n_decl = len(rec)
+        full_scale = float((1 << int(rec.bit_depth)) - 1) if getattr(rec, "bit_depth", None) else None
+        if m.fps is None and getattr(rec, "frame_rate", None):
+            m.fps = float(rec.frame_rate)
+        warnings += [str(w) for w in getattr(rec, "warnings", [])]
+        frames = []
+        try:
+            for img in rec.iter_frames():
+                frames.append(np.asarray(img))
+        except PipelineError as exc:
+            warnings.append(f"only {len(frames)} of {n_decl} frames could be read ({exc.detail})")
+    if not frames:
+        raise InputError("the recording holds no readable frame", src)
+    if m.fps is None:
+        raise ParameterError("fps missing: the file does not carry a frame rate; give it in the sidecar "
+                             "or with --fps", src)
+    return track_frames(frames, fps=m.fps, strip_length_mm=m.strip_length_mm, mm_per_px=m.mm_per_px,
+                        gravity_m_s2=m.gravity_m_s2, liquid_density_kg_m3=m.liquid_density_kg_m3,
+                        surface_tension_n_m=m.surface_tension_n_m, full_scale=full_scale, settings=settings,
+                        source=src, progress=progress, warnings=warnings)
+
+
+def _full_scale(frame: np.ndarray) -> float:
+    if frame.dtype == np.uint8:
+        return 255.0
+    if np.issubdtype(frame.dtype, np.integer):
+        mx = int(frame.max())
+        bits = max(8, int(math.ceil(math.log2(mx + 1)))) if mx > 0 else 16
+        return float((1 << bits) - 1)
+    return 1.0
+
+
+def track_frames(frames: Sequence[np.ndarray], fps: float, strip_length_mm: float | None,
+                 mm_per_px: float | None = None, gravity_m_s2: float = 9.81,
+                 liquid_density_kg_m3: float = 998.0, surface_tension_n_m: float = 0.072,
+                 full_scale: float | None = None, settings: TrackSettings = TrackSettings(),
+                 source: str = "frames", progress: bool = False, warnings: list | None = None) -> TrackResult:
+    """Track a drop impact in a sequence of frames.
+
+    Parameters
+    ----------
+    frames : sequence of ndarray, each shape (H, W), uint8/uint16/float
+        The recording, gravity pointing down the image.
+    fps : float
+        Frames per second.
+    strip_length_mm : float or None
+        Known strip length L (needed when ``mm_per_px`` is None).
+    mm_per_px : float, optional
+        Scale; None: derived from L and the flat strip in the first frame.
+    gravity_m_s2, liquid_density_kg_m3, surface_tension_n_m : float
+        Physical constants (the ballistic fit, the Weber number).
+    full_scale : float, optional
+        Largest raw value; default from the dtype.
+    settings : TrackSettings
+    source : str
+        Name of the recording, used in messages.
+    progress : bool
+        Show a "frames tracked" progress bar.
+    warnings : list of str, optional
+        Warnings collected before (reading, metadata).
+
+    Returns
+    -------
+    TrackResult
+    """
+    warnings = list(warnings or [])
+    n = len(frames)
+    if n == 0:
+        raise InputError("the recording has no frames", source)
+    if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
+        raise ParameterError(f"fps must be positive, got {fps!r}", source)
+    if n == 1:
+        raise MeasurementError("a single frame: the drop's motion cannot be measured (need frames before "
+                               "and after impact)", source)
+    if mm_per_px is None and not strip_length_mm:
+        raise ParameterError("neither mm_per_px nor strip_length_mm is given: no scale", source)
+    if full_scale is None:
+        full_scale = _full_scale(np.asarray(frames[0]))
+    s = settings
+
+    # ---------------------------------------------------------------- set-up
+    usable = np.zeros(n, bool)
+    saturated = np.zeros(n)
+    first = None
+    for i in range(n):
+        ok, sat = frame_quality(np.asarray(frames[i]), full_scale)
+        usable[i], saturated[i] = ok, sat
+        if ok and first is None:
+            first = i
+    if first is None:
+        raise MeasurementError(f"all {n} frames are blank (all black, saturated or uniform)", source)
+    if first > 0:
+        warnings.append(f"frames 0-{first - 1} are blank; tracking starts at frame {first}")
+    n_sat = int(np.count_nonzero(saturated > 0.01))
+    if n_sat:
+        worst = int(np.argmax(saturated))
+        warnings.append(f"{n_sat} frame(s) have more than 1 % saturated pixels (worst: frame {worst}, "
+                        f"{100 * saturated[worst]:.1f} %)")
+    if (~usable).sum() > first:
+        bad = [i for i in range(first, n) if not usable[i]]
+        warnings.append(f"{len(bad)} blank or unusable frame(s) skipped (first: frame {bad[0]})")
+
+    f0 = np.asarray(frames[first])
+    norm = make_normalizer(f0, full_scale, feature_px=0.6 * min(f0.shape))
+    F0 = norm(f0)
+    H, W = F0.shape
+    rest = measure_rest(F0)
+    if rest is None:
+        raise MeasurementError(f"no strip found in frame {first} (no long horizontal line of contrast)", source)
+    half = 0.5 * rest.thickness
+    a_line, b_line = np.polyfit(rest.nodes[:, 0], rest.nodes[:, 1], 1)
+
+    def face_row(x: float) -> float:
+        return a_line * x + b_line - half
+
+    cols = np.arange(W)
+    rows = np.arange(H)[:, None]
+    blocked = rows >= (a_line * cols + b_line - half - 1.0)[None, :]
+    allowed = ~blocked
+    L_px0 = rest.length
+    if mm_per_px is None:
+        mm_per_px = float(strip_length_mm) / L_px0
+        warnings.append(f"mm_per_px not given: derived from strip_length_mm = {strip_length_mm:g} mm and the flat "
+                        f"strip in frame {first} ({L_px0:.1f} px): {mm_per_px:.6g} mm/px")
+    if not strip_length_mm:
+        strip_length_mm = L_px0 * mm_per_px
+        warnings.append(f"strip_length_mm not given: measured {strip_length_mm:.4g} mm in frame {first}")
+    L_mm = float(strip_length_mm)
+    L_exp_px = L_mm / mm_per_px
+    x00, y00 = rest.nodes[0]
+    if rest.nodes[0, 0] < 2 or rest.nodes[-1, 0] > W - 3:
+        warnings.append("a strip end is out of view in the first frame: the length and the scale are unreliable")
+
+    # node count: spacing in px
+    m_nodes = max(16, int(round(rest.length / s.node_spacing_px)) + 1)
+    state = StripState(nodes=resample(rest.nodes, m_nodes), thickness=rest.thickness, level=rest.level,
+                       length=rest.length, thickness_clean=rest.thickness_clean, rest_length=L_exp_px)
+    g_px = gravity_m_s2 * 1000.0 / mm_per_px / fps ** 2  # px / frame^2, down the image
+
+    # ---------------------------------------------------------------- per frame
+    rec_phase = ["bad"] * n
+    circ: list[Circle | None] = [None] * n
+    cont = [None] * n
+    strip_nodes: list[np.ndarray | None] = [None] * n
+    strip_len = np.full(n, np.nan)
+    strip_obs = np.full(n, np.nan)
+    rim = None
+    prev_nodes = None
+    falling_t: list[int] = []
+    t_imp_pred = None
+    r_est = None
+    contact_started = False
+    s_mid = None
+    prev_contacts = None
+    seed = None
+    clipped_frames = []
+    lost_strip = []
+    bar = progress_bar(total=n, desc=f"track {Path(source).name}", unit="frame") if progress else None
+    try:
+        for i in range(n):
+            if bar is not None:
+                bar.update(1)
+            if not usable[i] or i < first:
+                continue
+            F = F0 if i == first else norm(np.asarray(frames[i]))
+            # --- strip (predicted with the last motion)
+            pred = state
+            if prev_nodes is not None and contact_started:
+                vel = state.nodes - prev_nodes
+                # damped, and capped to the search window
+                vmax = 0.5 * s.search_px
+                sp = np.hypot(vel[:, 0], vel[:, 1])
+                vel = 0.8 * vel * np.minimum(1.0, vmax / np.maximum(sp, 1e-9))[:, None]
+                pred = StripState(state.nodes + vel, state.thickness, state.level, state.length,
+                                  thickness_clean=state.thickness_clean, rest_length=state.rest_length)
+            new = update_strip(F, pred, s.search_px, s.strip_iterations, s.smooth_nodes)
+            if new.observed < 0.3:
+                lost_strip.append(i)
+                new = state  # keep the last good centreline
+            prev_nodes = state.nodes
+            state = new
+            strip_nodes[i] = state.nodes.copy()
+            strip_len[i] = state.length
+            strip_obs[i] = state.observed
+            # --- drop
+            if not contact_started:
+                guess = None
+                if circ_last := (circ[falling_t[-1]] if falling_t else None):
+                    dt = i - falling_t[-1]
+                    vy = 0.0
+                    if len(falling_t) >= 2:
+                        c2 = circ[falling_t[-2]]
+                        vy = (circ_last.y - c2.y) / (falling_t[-1] - falling_t[-2])
+                    guess = (circ_last.x, circ_last.y + vy * dt + 0.5 * g_px * dt * dt, circ_last.r)
+                if guess is None:
+                    guess = rough_drop(F, allowed)
+                if guess is None:
+                    rec_phase[i] = "no_drop"
+                    continue
+                c = fit_drop(F, guess, s.n_rays, s.ray_step_px, s.circle_iterations, s.outlier_sigma,
+                             blocked, rim)
+                if c is None and falling_t:
+                    g2 = rough_drop(F, allowed)
+                    if g2 is not None:
+                        c = fit_drop(F, g2, s.n_rays, s.ray_step_px, s.circle_iterations, s.outlier_sigma,
+                                     blocked, rim)
+                gap = face_row(c.x) - (c.y + c.r) if c is not None else np.nan
+                is_contact = False
+                if t_imp_pred is not None and i > t_imp_pred:
+                    is_contact = True
+                elif c is not None and gap < -1.0 and len(falling_t) >= 1:
+                    is_contact = True
+                elif c is None and falling_t:
+                    is_contact = True
+                if not is_contact:
+                    if c is None:
+                        rec_phase[i] = "no_drop"
+                        continue
+                    if rim is None:
+                        from pipeline.track.drop import ray_edges
+                        _, _, _, rim, _ = ray_edges(F, c.x, c.y, c.r, s.n_rays, s.ray_step_px, blocked, None)
+                    circ[i] = c
+                    rec_phase[i] = "falling"
+                    if c.clipped:
+                        clipped_frames.append(i)
+                    if gap > 1.0:
+                        falling_t.append(i)
+                    # predicted impact from the clean frames so far
+                    clean = [k for k in falling_t if not circ[k].clipped] or falling_t
+                    if len(falling_t) >= 3:
+                        r_est = float(np.median([circ[k].r for k in clean]))
+                        fit = fit_ballistic(np.array(falling_t, float), np.array([circ[k].x for k in falling_t]),
+                                            np.array([circ[k].y for k in falling_t]), g_px)
+                        t_imp_pred = impact_instant(fit, r_est, face_row, float(falling_t[0]), float(n + 50))
+                    continue
+                contact_started = True
+                if len(falling_t) < 3:
+                    raise MeasurementError(f"fewer than 3 frames before impact (impact near frame {i})", source)
+                last = circ[falling_t[-1]]
+                r_est = float(np.median([circ[k].r for k in falling_t]))
+                sp, _ = project(np.array([[last.x, face_row(last.x)]]), state.nodes)
+                s_mid = float(sp[0])
+                seed = (last.x, min(last.y, face_row(last.x) - 0.5 * r_est))
+            # --- contact phase
+            rec_phase[i] = "contact"
+            cr = measure_contacts(F, state.nodes, 0.5 * state.thickness, rim if rim else 0.8, s_mid, seed, r_est,
+                                  s.contact_offsets_px, s.outlier_sigma, prev_contacts)
+            if cr is None:
+                continue
+            cont[i] = cr
+            s_mid = 0.5 * (cr.s_left + cr.s_right)
+            prev_contacts = (cr.s_left, cr.s_right)
+            if cr.centroid is not None:
+                seed = cr.centroid
+    finally:
+        if bar is not None:
+            bar.close()
+
+    # ---------------------------------------------------------------- drop summary
+    if not any(c is not None for c in circ):
+        raise MeasurementError(f"no drop found in any of the {n} frames", source)
+    if not contact_started:
+        if len(falling_t) >= 3 and t_imp_pred is not None:
+            raise MeasurementError(f"the drop does not reach the strip before the last frame ({n - 1}); "
+                                   f"the recording ends too early (impact predicted near frame {t_imp_pred:.1f})",
+                                   source)
+        raise MeasurementError("the drop never meets the strip (it misses it, or the recording ends before "
+                               f"impact; last drop seen in frame {max(falling_t) if falling_t else 'none'})",
+                               source)
+    ft = np.array(falling_t)
+    good = [k for k in falling_t if not circ[k].clipped]
+    if len(good) < 3:
+        good = list(falling_t)
+        if clipped_frames:
+            warnings.append(f"the drop is partly out of view in {len(clipped_frames)} frame(s) "
+                            f"(first: {clipped_frames[0]}); its radius uses them")
+    elif clipped_frames:
+        warnings.append(f"the drop is partly out of view in {len(clipped_frames)} frame(s) "
+                        f"(first: {clipped_frames[0]}); left out of the radius")
+    radii = np.array([circ[k].r for k in good])
+    med = np.median(radii)
+    mad = 1.4826 * np.median(np.abs(radii - med)) + 1e-9
+    sel = np.abs(radii - med) <= 3 * mad + 0.01
+    R_px = float(radii[sel].mean())
+    xs = np.array([circ[k].x for k in ft])
+    ys = np.array([circ[k].y for k in ft])
+    fit = fit_ballistic(ft.astype(float), xs, ys, g_px)
+    fit_free = fit_ballistic(ft.astype(float), xs, ys, None) if ft.size >= 5 else None
+    t_imp = impact_instant(fit, R_px, face_row, float(ft[0]), float(n + 50))
+    if t_imp is None:
+        raise MeasurementError("the fitted trajectory never reaches the strip", source)
+    vy = float(fit.vy(t_imp))
+    speed_px = math.hypot(vy, fit.u)
+    to_m_s = mm_per_px * fps / 1000.0
+    U = speed_px * to_m_s
+    R_mm = R_px * mm_per_px
+    weber = liquid_density_kg_m3 * U ** 2 * (R_mm / 1000.0) / surface_tension_n_m
+    x_imp = float(fit.x(t_imp))
+    if x_imp < state.nodes[:, 0].min() - 0 or False:
+        pass
+
+    # ---------------------------------------------------------------- tables
+    times = np.arange(n) / fps
+    out_rows = []
+    sl = np.full(n, np.nan)
+    sr = np.full(n, np.nan)
+    for i in range(n):
+        c = circ[i]
+        row = {"frame": i, "time_s": times[i], "phase": rec_phase[i], "drop_x_mm": np.nan, "drop_z_mm": np.nan,
+               "drop_radius_mm": np.nan, "contact_left_mm": np.nan, "contact_right_mm": np.nan,
+               "spreading_mm": np.nan}
+        if c is not None and rec_phase[i] == "falling":
+            row.update(drop_x_mm=(c.x - x00) * mm_per_px, drop_z_mm=-(c.y - y00) * mm_per_px,
+                       drop_radius_mm=c.r * mm_per_px)
+        cr = cont[i]
+        if cr is not None and i > t_imp:
+            scale = L_mm / strip_len[i]
+            sl[i], sr[i] = cr.s_left * scale, cr.s_right * scale
+            row.update(contact_left_mm=sl[i], contact_right_mm=sr[i], spreading_mm=sr[i] - sl[i])
+            if cr.centroid is not None:
+                row.update(drop_x_mm=(cr.centroid[0] - x00) * mm_per_px, drop_z_mm=-(cr.centroid[1] - y00) * mm_per_px)
+        row["strip_length_px"] = strip_len[i]
+        row["strip_observed"] = strip_obs[i]
+        out_rows.append(row)
+    frames_df = pd.DataFrame(out_rows)
+    # contact frames between the predicted and the fitted impact
+    delta = sr - sl
+    wet = np.isfinite(delta)
+    if not wet.any():
+        raise MeasurementError(f"the drop reaches the strip near frame {t_imp:.1f} but no contact line was found",
+                               source)
+    k_max, d_max = _first_maximum(delta, s.smooth_spreading)
+    s_c = 0.5 * (sl[k_max] + sr[k_max])
+
+    # centreline table (length held to L)
+    n_out = m_nodes if s.output_spacing_mm is None else max(2, int(round(L_mm / s.output_spacing_mm)) + 1)
+    s_out = np.linspace(0.0, 1.0, n_out)
+    parts = []
+    for i in range(n):
+        nodes = strip_nodes[i]
+        if nodes is None:
+            continue
+        u = arc_length(nodes)
+        u = u / u[-1]
+        xx = np.interp(s_out, u, nodes[:, 0])
+        yy = np.interp(s_out, u, nodes[:, 1])
+        parts.append(pd.DataFrame({"frame": i, "s_mm": s_out * L_mm, "x_mm": (xx - x00) * mm_per_px,
+                                   "z_mm": -(yy - y00) * mm_per_px}))
+    centerline_df = pd.concat(parts, ignore_index=True)
+
+    # stretch
+    stretch = strip_len * mm_per_px / L_mm - 1.0
+    st_ok = np.isfinite(stretch)
+    stretch_med = float(np.median(stretch[st_ok]))
+    stretch_max = float(np.max(np.abs(stretch[st_ok])))
+    if stretch_max > 0.02:
+        k = int(np.nanargmax(np.abs(stretch)))
+        warnings.append(f"the measured strip length departs from L by up to {100 * stretch_max:.1f} % "
+                        f"(frame {k}); the output is scaled to L")
+    if lost_strip:
+        warnings.append(f"the strip could not be followed in {len(lost_strip)} frame(s) (first: {lost_strip[0]}); "
+                        "the previous centreline was kept there")
+    ends_out = [i for i in range(n) if strip_nodes[i] is not None and (
+        strip_nodes[i][:, 0].min() < 1.5 or strip_nodes[i][:, 0].max() > W - 2.5 or
+        strip_nodes[i][:, 1].min() < 1.5 or strip_nodes[i][:, 1].max() > H - 2.5)]
+    if ends_out:
+        warnings.append(f"a strip end is out of view in {len(ends_out)} frame(s) (first: {ends_out[0]})")
+
+    # final state
+    final_state, angle = _final_state(cont, strip_nodes, s.final_frames, s.encapsulation_angle_deg)
+    summary = {
+        "drop_radius_mm": R_mm,
+        "impact_velocity_m_s": U,
+        "impact_time_s": t_imp / fps,
+        "impact_frame": t_imp,
+        "weber": weber,
+        "spreading_max_mm": d_max,
+        "impact_position_mm": s_c,
+        "final_state": final_state,
+        "mm_per_px": mm_per_px,
+        "warnings": warnings,
+        "source": source,
+        "n_frames": n,
+        "fps": fps,
+        "mm_per_px_derived": any(w.startswith("mm_per_px not given") for w in warnings),
+        "spreading_max_frame": int(k_max),
+        "gravity_fit_m_s2": (fit_free.g * mm_per_px * fps ** 2 / 1000.0) if fit_free is not None else None,
+        "trajectory_rms_px": fit.rms,
+        "frames_before_impact": int(ft.size),
+        "strip_thickness_px": state.thickness,
+        "strip_stretch_median": stretch_med,
+        "strip_stretch_max": stretch_max,
+        "encapsulation_angle_deg": angle,
+        "polarity": "bright-on-dark" if norm.invert else "dark-on-bright",
+    }
+    return TrackResult(summary=summary, frames=frames_df, centerline=centerline_df)
+
+
+def _first_maximum(delta: np.ndarray, window: int) -> tuple[int, float]:
+    """First local maximum of the smoothed spreading Delta(t).
+
+    Delta is smoothed by a running median of ``window`` frames.  The first frame
+    whose smoothed value is the largest within ``window`` frames on either
+    side (and not exceeded later within the fast phase) is the maximum of the
+    inertial spreading; a Delta that only grows gives its plateau (largest)
+    value.  Returns (frame index, value in the units of ``delta``).
+    """
+    idx = np.nonzero(np.isfinite(delta))[0]
+    d = delta[idx]
+    k = len(d)
+    half = window // 2
+    sm = np.array([np.median(d[max(0, j - half):j + half + 1]) for j in range(k)])
+    tol = 0.002 * np.nanmax(sm) if k else 0.0
+    for j in range(k):
+        lo, hi = max(0, j - window), min(k, j + window + 1)
+        if sm[j] >= sm[lo:hi].max() and (hi < k or j == k - 1):
+            # must be followed by a real decrease (not a plateau that keeps rising)
+            if hi < k and sm[hi:].max() > sm[j] + tol and sm[j + 1:hi].min() > sm[j] - tol:
+                continue
+            return int(idx[j]), float(sm[j])
+    j = int(np.argmax(sm))
+    return int(idx[j]), float(sm[j])
+
+
+def _final_state(cont, strip_nodes, n_last: int, threshold_deg: float) -> tuple[str, float]:
+    """Open or encapsulated from the last frames (see docs/track.md)."""
+    angles = []
+    for i in range(len(cont) - 1, -1, -1):
+        cr, nodes = cont[i], strip_nodes[i]
+        if cr is None or nodes is None:
+            continue
+        c = cr.centroid or (cr.circle[:2] if cr.circle else None)
+        if c is None:
+            continue
+        a = np.unwrap(np.arctan2(nodes[:, 1] - c[1], nodes[:, 0] - c[0]))
+        angles.append(abs(float(a[-1] - a[0])) * 180.0 / np.pi)
+        if len(angles) >= n_last:
+            break
+    if not angles:
+        return "open", float("nan")
+    ang = float(np.median(angles))
+    return ("encapsulated" if ang >= threshold_deg else "open"), ang

@@ -1,0 +1,409 @@
+"""Tests of pipeline.synth: the rendered images agree with the ground truth written beside them."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.ndimage import map_coordinates
+from scipy.optimize import brentq
+
+from pipeline.errors import ParameterError
+from pipeline.synth import Optics, Renderer, Scenario, render_frames, truth_centerline, truth_frames, truth_summary
+from pipeline.synth.geometry import build_cap, cap_ratio, shoelace, solve_cap_angle
+
+CLEAN = Optics(noise=0.0, defocus_px=0.0, exposure=0.0, gradient_x=0.0, gradient_y=0.0)
+
+
+def darkness(img, bg):
+    return (bg - img) / bg
+
+
+# ------------------------------------------------------------------ geometry
+def test_cap_ratio_reference_values():
+    # physics.md section 7
+    assert cap_ratio(np.pi / 2) == pytest.approx(0.142699, abs=1e-6)
+    assert cap_ratio(np.pi) == pytest.approx(np.pi / 8, rel=1e-12)
+    assert cap_ratio(1.5 * np.pi) == pytest.approx(1.428097, abs=1e-6)
+    assert cap_ratio(-1.0) == pytest.approx(-cap_ratio(1.0))
+    # continuity of the small-angle branch
+    assert cap_ratio(1e-4 * (1 - 1e-9)) == pytest.approx(cap_ratio(1e-4 * (1 + 1e-9)), rel=1e-8)
+
+
+@pytest.mark.parametrize("phi", [-5.5, -2.0, -1e-3, 1e-5, 0.7, np.pi, 5.0, 6.2])
+def test_cap_angle_solve_inverts_the_ratio(phi):
+    c = 0.37
+    a1 = cap_ratio(phi) * c * c
+    assert solve_cap_angle(a1, c) == pytest.approx(phi, rel=1e-9, abs=1e-12)
+
+
+def test_cap_on_flat_surface_is_the_circular_segment():
+    wet = np.column_stack([np.linspace(-1.0, 1.5, 50), np.full(50, 0.04)])
+    area = 2.3
+    cap = build_cap(wet, area)
+    c = 2.5
+    # independent solve of r^2 (phi - sin phi) / 2 = A with c = 2 r sin(phi / 2)
+    phi = brentq(lambda p: (c / (2 * np.sin(p / 2))) ** 2 * (p - np.sin(p)) / 2 - area, 1e-6, 2 * np.pi - 1e-9)
+    assert cap.phi == pytest.approx(phi, rel=1e-10)
+    assert cap.radius == pytest.approx(c / (2 * np.sin(phi / 2)), rel=1e-10)
+    # centre on the chord's bisector; both contact points on the circle
+    assert cap.center[0] == pytest.approx(0.25, abs=1e-12)
+    for p in (wet[0], wet[-1]):
+        assert np.hypot(*(p - cap.center)) == pytest.approx(cap.radius, rel=1e-12)
+    # the outline (dense arc) encloses the prescribed area
+    assert shoelace(cap.polygon(max_step=1e-4)) == pytest.approx(area, rel=1e-6)
+
+
+def test_cap_area_on_a_curved_wet_surface():
+    th = np.linspace(-2.0, 2.0, 400)       # wet surface: an arc of radius 0.8, concave up
+    wet = np.column_stack([0.8 * np.sin(th), 0.8 * (1 - np.cos(th))])
+    a0 = shoelace(wet)
+    assert a0 > 0
+    for area in (0.5 * a0, 3.0):           # a cap bulging below (a1 < 0) or above the chord
+        cap = build_cap(wet, area)
+        assert (cap.phi < 0) == (area < a0)
+        assert cap.area == pytest.approx(area, rel=1e-12)
+        assert shoelace(cap.polygon(max_step=1e-4)) == pytest.approx(area, rel=1e-6)
+
+
+# ------------------------------------------------------------------ kinematics
+def test_flight_law_and_impact_instant():
+    sc = Scenario(impact_frame=17.63, impact_velocity_m_s=1.3)
+    ti = sc.impact_time_s
+    assert ti == pytest.approx(17.63 / sc.fps)
+    zc = sc.drop_center_mm(ti)[1]
+    # the disc's bottom meets the strip's upper surface (centreline + h/2) at the impact point
+    assert zc - sc.drop_radius_mm == pytest.approx(sc.strip_thickness_mm / 2, abs=1e-12)
+    eps = 1e-7
+    v = (sc.drop_center_mm(ti - eps)[1] - sc.drop_center_mm(ti)[1]) / eps * 1e-3
+    assert v == pytest.approx(1.3, rel=1e-5)
+    # uniform acceleration g before impact
+    dt = 1e-4
+    z = [sc.drop_center_mm(ti - k * dt)[1] for k in (1, 2, 3)]
+    assert (z[0] - 2 * z[1] + z[2]) / dt ** 2 * 1e-3 == pytest.approx(-9.81, rel=1e-6)
+    assert np.isnan(sc.contacts_mm(ti - 1e-9)[0]) and np.isfinite(sc.contacts_mm(ti + 1e-9)[0])
+
+
+def test_spreading_history_and_contacts():
+    sc = Scenario(contact_asymmetry=0.3, spreading_relax=0.2)
+    tf = truth_frames(sc)
+    wet = tf.phase == "contact"
+    assert np.allclose(tf.spreading_mm[wet], tf.contact_right_mm[wet] - tf.contact_left_mm[wet], atol=1e-12)
+    d = tf.spreading_mm[wet].to_numpy()
+    k = int(np.argmax(d))
+    assert np.all(np.diff(d[:k + 1]) > 0) and np.all(np.diff(d[k:]) < 0)      # rise, then relaxation
+    assert d.max() == pytest.approx(sc.spreading_max_mm, rel=2e-3)
+    assert d[-1] > (1 - sc.spreading_relax) * sc.spreading_max_mm
+    # asymmetry: the right contact line travels (1 + a) / (1 - a) times as far as the left one
+    sc_ = sc.impact_s_mm
+    dl, dr = sc_ - tf.contact_left_mm[wet], tf.contact_right_mm[wet] - sc_
+    assert np.allclose(dr / dl, 1.3 / 0.7)
+    summ = truth_summary(sc, tf)
+    assert summ["spreading_max_mm"] == pytest.approx(d.max())
+    assert summ["impact_position_mm"] == pytest.approx(sc_ + 0.3 * d.max() / 2)
+
+
+def test_fold_presets_final_state_by_construction():
+    enc = Scenario(fold="encapsulated", spreading_max_mm=3.4)
+    t_end = (enc.n_frames - 1) / enc.fps
+    assert enc.fold_angle(t_end) == pytest.approx(enc.final_fold_angle)
+    ends = enc.centerline_mm(t_end, np.array([0.0, enc.strip_length_mm]))
+    assert ends[0, 0] == pytest.approx(ends[1, 0], abs=1e-9)       # the tips meet above the drop
+    assert ends[0, 1] == pytest.approx(ends[1, 1], abs=1e-9) and ends[0, 1] > 2 * enc.drop_radius_mm
+    assert enc.final_state_truth == "encapsulated"
+    op = Scenario(fold="open")
+    ends = op.centerline_mm(t_end, np.array([0.0, op.strip_length_mm]))
+    assert ends[1, 0] - ends[0, 0] > 2 * op.drop_radius_mm and op.final_state_truth == "open"
+    # the fold keeps the strip inextensible: arc length of the rendered centreline = L
+    s = np.linspace(0, op.strip_length_mm, 4001)
+    xz = op.centerline_mm(t_end, s)
+    assert np.hypot(*np.diff(xz, axis=0).T).sum() == pytest.approx(op.strip_length_mm, rel=1e-6)
+    # and its lowest point (the wet zone's middle) stays on the support line z = 0
+    assert xz[:, 1].min() == pytest.approx(0.0, abs=1e-12)
+
+
+def test_contact_points_lie_on_strip_and_cap():
+    sc = Scenario(fold="open")
+    t = 60 / sc.fps
+    s1, s2 = sc.contacts_mm(t)
+    cap = sc.liquid(t, ds_mm=0.005)
+    cl = sc.centerline_mm(t, np.array([s1, s2]))
+    for p, c in zip((cap.wet[0], cap.wet[-1]), cl):
+        assert np.hypot(*(p - c)) == pytest.approx(sc.strip_thickness_mm / 2, rel=1e-6)   # on the surface
+        assert np.hypot(*(p - cap.center)) == pytest.approx(cap.radius, rel=1e-10)        # on the interface
+    assert cap.area == pytest.approx(sc.area_mm2, rel=1e-12)
+    assert shoelace(cap.polygon(max_step=1e-5)) == pytest.approx(sc.area_mm2, rel=1e-6)
+
+
+def test_validation_names_the_problem():
+    with pytest.raises(ParameterError, match="strip thickness"):
+        Scenario(strip_thickness_mm=0.01)
+    with pytest.raises(ParameterError, match="does not fit"):
+        Scenario(strip_length_mm=20.0)
+    with pytest.raises(ParameterError, match="impact_frame"):
+        Scenario(impact_frame=500.0)
+    with pytest.raises(ParameterError, match="wet zone"):
+        Scenario(spreading_max_mm=8.1)
+    with pytest.raises(ParameterError, match="closes the strip"):
+        Scenario(fold="open", fold_angle_deg=150.0)
+    with pytest.raises(ParameterError, match="leaves the strip open"):
+        Scenario(fold="encapsulated", fold_angle_deg=80.0)
+    with pytest.raises(ParameterError, match="after the last frame"):
+        Scenario(fold="open", n_frames=40)
+    with pytest.raises(ParameterError, match="lighting"):
+        Optics(lighting="side")
+    with pytest.raises(ParameterError, match="jpeg_quality needs bit_depth 8"):
+        Optics(jpeg_quality=50, bit_depth=12)
+    with pytest.raises(ParameterError, match="bit_depth"):
+        Optics(bit_depth=10)
+
+
+# ------------------------------------------------------------------ rendering vs truth
+def _to_px(sc, xz):
+    col0, row0 = sc.origin_px
+    return col0 + xz[..., 0] / sc.mm_per_px, row0 - xz[..., 1] / sc.mm_per_px
+
+
+@pytest.mark.parametrize("spot", [False, True])
+def test_disc_centre_and_radius_from_dark_pixels(spot):
+    sc = Scenario(impact_frame=20.0, drop_radius_mm=0.6)
+    op = CLEAN if spot else CLEAN.replace(spot_level=CLEAN.drop_level)
+    r = Renderer(sc, op)
+    tf = truth_frames(sc)
+    for k in (0, 5, 9):
+        img = r.ideal(k)
+        cx, cy = _to_px(sc, tf.loc[k, ["drop_x_mm", "drop_z_mm"]].to_numpy(float))
+        y0 = int(cy + sc.drop_radius_mm / sc.mm_per_px + 3)     # window above the strip
+        d = darkness(img[:y0], op.background_level)
+        yy, xx = np.mgrid[:y0, :img.shape[1]]
+        w = d.sum()
+        assert (xx * d).sum() / w == pytest.approx(cx, abs=0.05)
+        assert (yy * d).sum() / w == pytest.approx(cy, abs=0.05)
+        if not spot:
+            radius = math.sqrt(w / (1 - op.drop_level / op.background_level) / math.pi)
+            assert radius == pytest.approx(sc.drop_radius_mm / sc.mm_per_px, abs=0.05)
+
+
+def test_motion_blur_keeps_the_centre_and_smears_along_the_fall():
+    sc = Scenario(impact_frame=12.0, drop_radius_mm=0.6, impact_velocity_m_s=2.0, gravity_m_s2=0.0)
+    op = CLEAN.replace(exposure=0.8, spot_level=CLEAN.drop_level)
+    sharp, blurred = Renderer(sc, CLEAN.replace(spot_level=CLEAN.drop_level)).ideal(5), Renderer(sc, op).ideal(5)
+    cx, cy = _to_px(sc, sc.drop_center_mm(5 / sc.fps))
+    y0 = int(cy + 35)
+    yy, xx = np.mgrid[:y0, :sharp.shape[1]]
+    d = darkness(blurred[:y0], op.background_level)
+    assert (yy * d).sum() / d.sum() == pytest.approx(cy, abs=0.05)
+    assert (xx * d).sum() / d.sum() == pytest.approx(cx, abs=0.05)
+    # the drop moves L = 0.8 * 2 m/s / fps = 8 px during the exposure: convolution with a box of
+    # length L adds L^2 / 12 to the vertical variance of the silhouette and nothing to the horizontal one
+    ds = darkness(sharp[:y0], op.background_level)
+
+    def var(w, c):
+        m = (w * c).sum() / w.sum()
+        return (w * (c - m) ** 2).sum() / w.sum()
+
+    L = 0.8 * 2.0e3 / sc.fps / sc.mm_per_px
+    assert var(d, yy) - var(ds, yy) == pytest.approx(L ** 2 / 12, rel=0.02)
+    assert var(d, xx) == pytest.approx(var(ds, xx), rel=1e-3)
+
+
+@pytest.mark.parametrize("fold", ["none", "open"])
+def test_strip_profile_is_centred_on_the_truth_centreline(fold):
+    sc = Scenario(fold=fold, strip_thickness_mm=0.07)
+    op = CLEAN.replace(support="none")
+    k = 70
+    img = Renderer(sc, op).ideal(k)
+    cl = truth_centerline(sc)
+    cl = cl[cl.frame == k]
+    s = cl.s_mm.to_numpy()
+    xz = cl[["x_mm", "z_mm"]].to_numpy()
+    # stay clear of the drop and of the strip's ends
+    s1, s2 = sc.contacts_mm(k / sc.fps)
+    keep = ((s < s1 - 1.2) | (s > s2 + 1.2)) & (s > 0.3) & (s < sc.strip_length_mm - 0.3)
+    tan = np.gradient(xz, s, axis=0)[keep]
+    n_img = np.column_stack([-tan[:, 1], -tan[:, 0]])        # the normal q in image axes (x, y down)
+    px, py = _to_px(sc, xz[keep])
+    u = np.linspace(-6, 6, 241)
+    xs = px[:, None] + u[None, :] * n_img[:, :1]
+    ys = py[:, None] + u[None, :] * n_img[:, 1:]
+    prof = darkness(map_coordinates(img, [ys, xs], order=1), op.background_level)
+    prof /= 1 - op.strip_level / op.background_level
+    offset = (prof * u).sum(1) / prof.sum(1)
+    width = prof.sum(1) * (u[1] - u[0])
+    h_px = sc.strip_thickness_mm / sc.mm_per_px
+    assert keep.sum() > 50
+    assert np.sqrt(np.mean(offset ** 2)) < 0.05
+    assert np.all(np.abs(width - h_px) < 0.08)
+
+
+def test_flat_strip_rests_on_the_support():
+    sc = Scenario()
+    r = Renderer(sc, CLEAN)
+    col0, row0 = sc.origin_px
+    assert r.y_support == pytest.approx(row0 + sc.strip_thickness_mm / sc.mm_per_px / 2)
+    img = r.ideal(0)
+    col = img[:, 30]                                   # away from the strip: background over support
+    op = CLEAN
+    frac = (op.background_level - col) / (op.background_level - op.support_level)
+    # the edge of the support band (50 % level) sits at the strip's underside
+    assert frac.sum() == pytest.approx(sc.height_px - r.y_support - 0.5, abs=0.02)
+
+
+def test_noise_level_matches_request_on_flat_patches():
+    sc = Scenario(n_frames=4, impact_frame=1.0)
+    for depth in (8, 12, 16):
+        op = Optics(noise=0.02, shot_fraction=0.5, gradient_x=0.0, gradient_y=0.0, bit_depth=depth)
+        frames = list(render_frames(sc, op, seed=3))
+        fs = 2 ** depth - 1
+        assert frames[0].dtype == (np.uint8 if depth == 8 else np.uint16)
+        bg = np.stack([f[5:35, 5:120] for f in frames]).astype(float) / fs
+        sup = np.stack([f[-30:-5, 5:120] for f in frames]).astype(float) / fs
+        assert bg.std() == pytest.approx(0.02, rel=0.04)
+        assert bg.mean() == pytest.approx(op.background_level, abs=0.002)
+        # shot-noise variance scales with the level, read noise does not
+        expect = 0.02 ** 2 * (0.5 * op.support_level / op.background_level + 0.5)
+        assert sup.var() == pytest.approx(expect, rel=0.08)
+
+
+def test_bit_depth_range_and_saturation():
+    sc = Scenario(n_frames=3, impact_frame=1.0)
+    for depth in (8, 12, 16):
+        op = Optics(background_level=1.1, bit_depth=depth)
+        f = next(render_frames(sc, op))
+        assert f.max() == 2 ** depth - 1            # clipped at full scale, never above
+        assert (f == 2 ** depth - 1).mean() > 0.3
+        assert f.min() < 0.2 * 2 ** depth
+
+
+def test_reflection_is_the_mirror_image():
+    sc = Scenario(height_px=512, strip_row_px=200.3, impact_frame=30.0, drop_radius_mm=0.8,
+                  impact_velocity_m_s=0.5)
+    op = CLEAN.replace(support="reflective")
+    r = Renderer(sc, op)
+    img = r.ideal(0)
+    c = sc.drop_center_mm(0.0)
+    cx, cy = _to_px(sc, c)
+    ys = r.y_support
+    top = darkness(img[:int(ys - 10)], op.background_level)
+    lo = int(ys + sc.strip_thickness_mm / sc.mm_per_px + 3)
+    band = (op.support_level - img[lo:]) / op.support_level
+    yy, xx = np.mgrid[:img.shape[0], :img.shape[1]]
+    for d, rows in ((top, yy[:int(ys - 10)]), (band, yy[lo:])):
+        assert (d * xx[:len(d)]).sum() / d.sum() == pytest.approx(cx, abs=0.05)
+    my = (band * yy[lo:]).sum() / band.sum()
+    assert my == pytest.approx(2 * ys - cy, abs=0.05)
+    # the same silhouette, scaled by the mirror's reflectance
+    assert band.sum() == pytest.approx(top.sum(), rel=1e-3)
+
+
+def test_frontlit_look():
+    sc = Scenario(impact_frame=20.0)
+    op = CLEAN.replace(lighting="frontlit")
+    img = Renderer(sc, op).ideal(10)
+    cx, cy = _to_px(sc, sc.drop_center_mm(10 / sc.fps))
+    col0, row0 = sc.origin_px
+    bg = img[5, 5]
+    assert bg == pytest.approx(op.background_level)
+    assert img[int(round(row0)), int(col0) + 20] > 3 * bg             # strip lighter than the background
+    assert img[int(cy), int(cx)] > 2 * bg                             # grey drop
+    win = img[int(cy) - 60:int(cy) + 60, int(cx) - 60:int(cx) + 60]
+    iy, ix = np.unravel_index(np.argmax(win), win.shape)
+    assert ix - 60 < -5 and iy - 60 < -5                              # highlight up and left
+
+
+def test_uneven_illumination_and_dust():
+    sc = Scenario(n_frames=10, impact_frame=8.0)
+    op = CLEAN.replace(vignetting=0.3)
+    img = Renderer(sc, op).ideal(0)
+    assert img[0, 0] / img[5, sc.width_px // 2] == pytest.approx(0.7 / (1 - 0.3 * 0.0 - 0.3 * (
+        (sc.height_px / 2 - 5 - 0.5) ** 2 / ((sc.width_px - 1) ** 2 / 4 + (sc.height_px - 1) ** 2 / 4))), rel=1e-3)
+    dusty = Renderer(sc, CLEAN.replace(dust=30), seed=5)
+    clean = Renderer(sc, CLEAN)
+    a, b = dusty.ideal(0), dusty.ideal(6)
+    ratio = a / clean.ideal(0)
+    assert ratio.max() <= 1 + 1e-12 and ratio.min() < 0.9           # specks darken
+    far = slice(0, 30)                                                # rows the drop never crosses
+    assert np.array_equal(a[far], b[far])                            # static
+
+
+def test_lossy_compression_option():
+    sc = Scenario(n_frames=3, impact_frame=1.0)
+    base = Optics(noise=0.0)
+    f0 = next(render_frames(sc, base)).astype(float)
+    f1 = next(render_frames(sc, base.replace(jpeg_quality=20))).astype(float)
+    err = f1 - f0
+    assert np.sqrt(np.mean(err ** 2)) > 0.3 and abs(err.mean()) < 1.0
+
+
+def test_determinism_with_a_seed():
+    sc = Scenario(n_frames=15, impact_frame=5.0)
+    op = Optics(dust=5)
+    a = list(render_frames(sc, op, seed=11))
+    b = list(render_frames(sc, op, seed=11))
+    c = list(render_frames(sc, op, seed=12))
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    assert not np.array_equal(a[3], c[3])
+
+
+def test_from_centerlines_follows_the_given_history():
+    ref = Scenario(fold="open", n_frames=80)
+    times = np.arange(0, 80, 4) / ref.fps
+    s = np.linspace(0, ref.strip_length_mm, 41)
+    xz = np.stack([ref.centerline_mm(t, s) for t in times])
+    cl = np.array([ref.contacts_mm(t)[0] for t in times])
+    cr = np.array([ref.contacts_mm(t)[1] for t in times])
+    sc = Scenario.from_centerlines(times, s, xz, cl, cr, final_state="open", drop_radius_mm=1.0,
+                                   impact_velocity_m_s=1.0, fps=ref.fps, impact_time_s=ref.impact_time_s)
+    assert sc.n_frames == 77 and sc.final_state_truth == "open"
+    tc = truth_centerline(sc)
+    for k in (0, 40, 76):                     # at the sample instants the truth is the given nodes
+        got = tc[tc.frame == k][["x_mm", "z_mm"]].to_numpy()
+        want = np.stack([np.interp(np.linspace(0, 8, sc.n_truth_nodes), s, xz[k // 4, :, i]) for i in (0, 1)], 1)
+        assert np.abs(got[::5] - want[::5]).max() < 2e-3   # spline vs linear between coarse nodes
+        assert np.allclose(sc.centerline_mm(times[k // 4], s), xz[k // 4], atol=1e-12)
+    tf = truth_frames(sc)
+    w = tf.phase == "contact"
+    assert np.allclose(tf.contact_left_mm[w], np.interp(tf.time_s[w], times, cl))
+    img = Renderer(sc, CLEAN).ideal(60)
+    assert img.min() < 0.2
+    with pytest.raises(ParameterError, match="xz_mm"):
+        Scenario.from_centerlines(times, s, xz[:, :-1], cl, cr, final_state="open", drop_radius_mm=1.0,
+                                  impact_velocity_m_s=1.0, fps=ref.fps)
+    with pytest.raises(ParameterError, match="final_state"):
+        Scenario.from_centerlines(times, s, xz, cl, cr, final_state="closed", drop_radius_mm=1.0,
+                                  impact_velocity_m_s=1.0, fps=ref.fps)
+
+
+def test_conditions_grid_covers_every_combination():
+    from pipeline.synth import conditions_grid
+    pts = list(conditions_grid(mm_per_px=[0.02, 0.025], drop_radius_px=[25, 40], noise=[0.0, 0.02],
+                               preset=["flat", "fold-encapsulated"]))
+    assert len(pts) == 16
+    for point, sc, op in pts:
+        assert sc.drop_radius_mm / sc.mm_per_px == pytest.approx(point["drop_radius_px"])
+        assert op.noise == point["noise"]
+        assert sc.fold == ("none" if point["preset"] == "flat" else "encapsulated")
+    with pytest.raises(ParameterError, match="unknown grid axis"):
+        list(conditions_grid(colour=[1]))
+
+
+def test_cap_agrees_with_the_simulator_drop_geometry():
+    # two independent implementations of physics.md section 4 on the same discrete strip
+    from pipeline.sim.drop import drop_shape
+    n = 60
+    s = np.linspace(0.0, 4.6, n + 1)
+    th = 0.9 * np.sin(np.pi * (s - 2.3) / 4.6)            # a strip curling up on both sides
+    X = np.zeros((n + 1, 2))
+    ds = s[1] - s[0]
+    X[1:, 0] = np.cumsum(np.cos(0.5 * (th[1:] + th[:-1]))) * ds
+    X[1:, 1] = np.cumsum(np.sin(0.5 * (th[1:] + th[:-1]))) * ds
+    for s1, s2, area in ((1.03, 3.41, 1.5), (0.55, 4.07, 0.4), (2.0, 2.6, 2.0)):
+        inside = (s > s1) & (s < s2)
+        wet = np.vstack([[np.interp(s1, s, X[:, 0]), np.interp(s1, s, X[:, 1])], X[inside],
+                         [np.interp(s2, s, X[:, 0]), np.interp(s2, s, X[:, 1])]])
+        mine = build_cap(wet, area)
+        sim = drop_shape(X, s1, s2, area)
+        assert mine.phi == pytest.approx(sim.phi, rel=1e-9)
+        assert mine.radius == pytest.approx(abs(sim.r), rel=1e-9)
+        assert np.allclose(mine.center, sim.center, atol=1e-9)

@@ -1,0 +1,109 @@
+"""End-to-end tests of ``pipeline synth``: files, names, keys, and agreement with the recording."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline.cli import main
+from pipeline.io import load_metadata, open_recording
+
+META_KEYS = {"fps", "mm_per_px", "strip_length_mm", "strip_thickness_mm", "strip_width_mm", "youngs_modulus_pa",
+             "strip_density_kg_m3"}
+TRUTH_KEYS = {"drop_radius_mm", "impact_velocity_m_s", "impact_time_s", "impact_frame", "spreading_max_mm",
+              "impact_position_mm", "final_state", "mm_per_px", "strip_length_mm"}
+
+
+def test_synth_writes_video_metadata_and_truth(tmp_path, capsys):
+    out = tmp_path / "drop07.avi"
+    rc = main(["synth", "--out", str(out), "--preset", "fold-open", "--frames", "90", "--radius-mm", "0.9",
+               "--velocity", "1.2", "--noise", "0.01", "--seed", "4"])
+    assert rc == 0
+    printed = capsys.readouterr().out
+    names = {p.name for p in tmp_path.iterdir()}
+    assert names == {"drop07.avi", "drop07.json", "drop07.truth.json", "drop07.truth_frames.csv",
+                     "drop07.truth_centerline.csv"}
+    assert "drop07.truth.json" in printed
+    meta = json.loads((tmp_path / "drop07.json").read_text())
+    assert META_KEYS <= set(meta) and meta["fps"] == 10000.0
+    rm = load_metadata(out)                       # the io stage reads the sidecar back
+    assert rm.mm_per_px == pytest.approx(0.02) and rm.strip_length_mm == pytest.approx(8.0)
+    truth = json.loads((tmp_path / "drop07.truth.json").read_text())
+    assert TRUTH_KEYS <= set(truth)
+    assert truth["drop_radius_mm"] == 0.9 and truth["impact_velocity_m_s"] == 1.2
+    assert truth["final_state"] == "open"
+    assert truth["impact_time_s"] == pytest.approx(truth["impact_frame"] / 10000.0)
+    frames = pd.read_csv(tmp_path / "drop07.truth_frames.csv")
+    assert {"frame", "time_s", "drop_x_mm", "drop_z_mm", "contact_left_mm", "contact_right_mm",
+            "spreading_mm"} <= set(frames.columns)
+    assert len(frames) == 90 and np.allclose(frames.time_s, frames.frame / 10000.0)
+    wet = frames.spreading_mm.notna()
+    assert (frames.frame[wet] > truth["impact_frame"]).all() and (frames.frame[~wet] < truth["impact_frame"]).all()
+    assert np.allclose(frames.spreading_mm[wet], frames.contact_right_mm[wet] - frames.contact_left_mm[wet])
+    assert truth["spreading_max_mm"] == pytest.approx(frames.spreading_mm.max())
+    cl = pd.read_csv(tmp_path / "drop07.truth_centerline.csv")
+    assert list(cl.columns) == ["frame", "s_mm", "x_mm", "z_mm"]
+    first = cl[cl.frame == 0]
+    assert first.x_mm.iloc[0] == 0 and first.z_mm.abs().max() == 0       # origin: left end in frame 0
+    assert np.allclose(np.diff(first.s_mm), first.s_mm.iloc[1])          # evenly spaced
+    with open_recording(out) as rec:
+        assert len(rec) == 90 and rec.frame_shape == (256, 512)
+        assert rec.frame_rate == pytest.approx(10000.0)
+        f = rec.get_frame(0)
+    # the strip, darker than the background, lies at the row of the truth origin
+    col0, row0 = truth["origin_px"]
+    assert f[int(round(row0)), int(col0) + 50] < 0.4 * f[5, 5]
+
+
+def test_synth_high_depth_no_scale_reflective(tmp_path):
+    out = tmp_path / "d16.tif"
+    rc = main(["synth", "--out", str(out), "--frames", "30", "--bit-depth", "16", "--no-scale",
+               "--support", "reflective", "--lighting", "frontlit", "--dust", "5"])
+    assert rc == 0
+    meta = json.loads((tmp_path / "d16.json").read_text())
+    assert "mm_per_px" not in meta and meta["strip_length_mm"] == 8.0
+    with open_recording(out) as rec:
+        f = rec.get_frame(3)
+        assert f.dtype == np.uint16 and rec.bit_depth == 16 and f.max() > 4096
+
+
+def test_synth_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "bad.avi"
+    rc = main(["synth", "--out", str(out), "--radius-mm", "-1"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and "drop_radius_mm" in err and len(err.splitlines()) == 1
+    rc = main(["synth", "--out", str(out), "--bit-depth", "12"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and "8-bit" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_cli_presets_are_the_scenario_presets():
+    from pipeline.synth.commands import PRESET_NAMES
+    from pipeline.synth.scenario import PRESETS
+    assert set(PRESET_NAMES) == set(PRESETS)
+
+
+def test_sidecar_names_for_files_and_folders(tmp_path):
+    from pipeline.synth import sidecar_paths
+    p = sidecar_paths(tmp_path / "drop07.mraw")
+    assert p["meta"] == tmp_path / "drop07.json" and p["truth"] == tmp_path / "drop07.truth.json"
+    q = sidecar_paths(str(tmp_path / "drop07") + "/")
+    assert q["meta"] == tmp_path / "drop07.json"
+    assert q["truth_centerline"] == tmp_path / "drop07.truth_centerline.csv"
+
+
+def test_lossless_video_holds_the_rendered_frames_and_lossy_does_not(tmp_path):
+    from pipeline.synth import Optics, Scenario, render_frames
+    args = ["--frames", "12", "--impact-frame", "6", "--seed", "2"]
+    assert main(["synth", "--out", str(tmp_path / "a.avi"), *args]) == 0
+    assert main(["synth", "--out", str(tmp_path / "b.avi"), *args, "--codec", "mjpg", "--quality", "40"]) == 0
+    want = list(render_frames(Scenario(n_frames=12, impact_frame=6.0), Optics(), seed=2))
+    with open_recording(tmp_path / "a.avi") as a, open_recording(tmp_path / "b.avi") as b:
+        for k in (0, 8):
+            assert np.array_equal(a.get_frame(k), want[k])
+            err = b.get_frame(k).astype(float) - want[k]
+            assert 0.3 < np.sqrt(np.mean(err ** 2)) < 10

@@ -1,0 +1,69 @@
+"""The strip centreline: rest detection and tracking through a fold (pipeline.track.strip)."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from pipeline.track import artificial as art
+from pipeline.track.image import make_normalizer
+from pipeline.track.strip import StripState, arc_length, measure_rest, resample, update_strip
+
+H, W = 256, 512
+
+
+def folded(length, x0, y0, rc, angle, n=2001):
+    """A strip of given length: an arc of radius rc (total turn 2*angle) between straight arms."""
+    s = np.linspace(0, length, n)
+    sc = length / 2
+    th = np.where(np.abs(s - sc) < rc * angle, (s - sc) / rc, np.sign(s - sc) * angle)
+    ds = s[1] - s[0]
+    x = np.concatenate([[0], np.cumsum(np.cos(th[:-1]) * ds)])
+    z = np.concatenate([[0], np.cumsum(np.sin(th[:-1]) * ds)])
+    x, z = x - x[n // 2], z - z[n // 2]
+    return np.column_stack([x0 + x, y0 - z])
+
+
+def test_rest_detection_subpixel_row_ends_and_thickness():
+    rng = np.random.default_rng(0)
+    y0, x_left, length, h = 180.37, 81.6, 330.0, 4.0
+    strip = np.array([[x_left, y0], [x_left + length, y0]])
+    img = art.to_uint8(art.render((H, W), strip, h, (250, 70, 30), rng=rng, vignetting=0.3))
+    f = make_normalizer(img, 255)(img)
+    st = measure_rest(f)
+    assert st is not None
+    assert np.all(np.abs(st.nodes[:, 1] - y0) < 0.1)
+    assert abs(st.nodes[0, 0] - x_left) < 0.3 and abs(st.nodes[-1, 0] - (x_left + length)) < 0.3
+    assert abs(st.thickness - h) < 0.3 and st.thickness_clean
+
+
+def test_no_strip_found():
+    rng = np.random.default_rng(1)
+    img = art.to_uint8(art.render((H, W), None, 4.0, (250, 70, 30), rng=rng))
+    f = make_normalizer(img, 255)(img)
+    assert measure_rest(f) is None
+
+
+def test_tracking_through_a_fold_with_the_drop_attached():
+    """Centreline within 0.5 px RMS (in arc length too) and length within 1 % while the strip folds."""
+    rng = np.random.default_rng(2)
+    length, h, rc, xc, y0 = 300.0, 3.0, 40.0, 256.3, 200.0
+    img = art.to_uint8(art.render((H, W), folded(length, xc, y0, rc, 0.0), h, None, rng=rng))
+    norm = make_normalizer(img, 255)
+    st = measure_rest(norm(img))
+    st = StripState(resample(st.nodes, 151), st.thickness, st.level, st.length, rest_length=length)
+    worst = 0.0
+    for angle in np.linspace(0.03, 2.0, 30):
+        pts = folded(length, xc, y0, rc, angle)
+        img = art.to_uint8(art.render((H, W), pts, h, (xc, y0 - rc, rc - 1.0), rng=rng, support_y=y0 + h / 2))
+        st = update_strip(norm(img), st, search=6.0)
+        fine = resample(pts, 20000)
+        s_true = np.linspace(0, length, st.nodes.shape[0])
+        sf = arc_length(fine)
+        truth = np.column_stack([np.interp(s_true, sf, fine[:, 0]), np.interp(s_true, sf, fine[:, 1])])
+        rms = np.sqrt(np.mean(np.sum((st.nodes - truth) ** 2, axis=1)))
+        worst = max(worst, rms)
+        assert abs(st.length / length - 1) < 0.01
+        d, _ = cKDTree(fine).query(st.nodes)
+        assert np.sqrt(np.mean(d ** 2)) < 0.3
+    assert worst < 0.5
