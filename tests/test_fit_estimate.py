@@ -72,7 +72,6 @@ def test_coverage_over_random_parameter_sets(free):
 
 
 def test_fixed_exponent_interval_is_student_t_on_covariance():
-    truth = SETS[1]
     e = estimate(prepare_data(synthetic_table(Truth(0.2, 0.5, (1.0, 2.0), (1.5, 3.0), 5, 0.1),
                                               np.random.default_rng(0))), FitSettings())
     q = stats.t.ppf(0.975, e.dof)
@@ -80,7 +79,6 @@ def test_fixed_exponent_interval_is_student_t_on_covariance():
     assert e.dof == 10 - 3
     assert np.allclose(e.ci[:, 1] - e.values, q * se) and np.allclose(e.values - e.wald[:, 0], 1.959964 * se,
                                                                          rtol=1e-6)
-    assert truth.points_per_series == 5
 
 
 def test_profile_interval_endpoints_are_on_the_f_threshold():

@@ -289,3 +289,14 @@ def test_colour_video_is_converted_to_grey(tmp_path):
         for k in (2, 0):
             r, g, b = (rgb[k][..., c].astype(float) for c in range(3))
             np.testing.assert_allclose(rec.get_frame(k), 0.299 * r + 0.587 * g + 0.114 * b, atol=1.0)
+
+
+def test_mraw_16bit_effective_bits_on_the_higher_side(tmp_path):
+    frames = noise_frames(2, (6, 10), 12, seed=8)
+    path = write_recording(tmp_path / "hi.mraw", [f << 4 for f in frames], fps=100, bit_depth=16)
+    header = path.with_suffix(".cihx")
+    text = header.read_text().replace("<depth>16</depth><side>Lower</side>", "<depth>12</depth><side>Higher</side>")
+    header.write_text(text)
+    with open_recording(path) as rec:
+        assert rec.bit_depth == 12
+        np.testing.assert_array_equal(rec.get_frame(1), frames[1])

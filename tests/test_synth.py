@@ -407,3 +407,19 @@ def test_cap_agrees_with_the_simulator_drop_geometry():
         assert mine.phi == pytest.approx(sim.phi, rel=1e-9)
         assert mine.radius == pytest.approx(abs(sim.r), rel=1e-9)
         assert np.allclose(mine.center, sim.center, atol=1e-9)
+
+
+def test_custom_spreading_law_and_optics_replace():
+    law = lambda tp: 2.0 * (1.0 - math.exp(-tp / 5e-4))  # noqa: E731
+    sc = Scenario(spreading_law=law)
+    tf = truth_frames(sc)
+    w = tf.phase == "contact"
+    assert np.allclose(tf.spreading_mm[w], [law(t - sc.impact_time_s) for t in tf.time_s[w]], rtol=1e-12)
+    assert sc.spreading_max_mm == pytest.approx(tf.spreading_mm.max())
+    with pytest.raises(ParameterError, match="finite values"):
+        Scenario(spreading_law=lambda tp: -1.0)
+    with pytest.raises(ParameterError, match="wet zone"):
+        Scenario(spreading_law=lambda tp: 9.0)
+    op = Optics().replace(lighting="frontlit")
+    assert op.background_level == 0.08 and op.strip_level > op.background_level
+    assert Optics(drop_level=0.2).replace(lighting="frontlit").drop_level == 0.2   # set by hand: kept

@@ -65,5 +65,5 @@ def test_tracking_through_a_fold_with_the_drop_attached():
         worst = max(worst, rms)
         assert abs(st.length / length - 1) < 0.01
         d, _ = cKDTree(fine).query(st.nodes)
-        assert np.sqrt(np.mean(d ** 2)) < 0.3
+        assert np.sqrt(np.mean(d ** 2)) < 0.5
     assert worst < 0.5

@@ -141,7 +141,7 @@ def fig5_scene(N: int, tol: float | None = None):
     return Scene(strip=Strip(4.6, N), drop=Drop(1.5, 4.0), forces=Forces(drag=1.04), run=run, name=f"fig5-N{N}")
 
 
-def cantilever_scene(N: int, tol: float | None = None, duration: float = 4.0):
+def cantilever_scene(N: int, tol: float | None = None, duration: float = 5.0):
     from pipeline.sim import Forces, Run, Scene, Strip
     run = Run(duration=duration, n_output=2) if tol is None else Run(duration=duration, tolerance=tol, n_output=2)
     return Scene(strip=Strip(1.0, N, left="clamped"), forces=Forces(gravity=10.0, drag=5.0), run=run,

@@ -105,7 +105,8 @@ def phase_diagram(sweep: pd.DataFrame | None, experiments: pd.DataFrame, area: f
     ax.set_ylabel("L / l_ec")
     if area is not None:
         ax.set_title(f"grid at A / l_ec^2 = {area:.3g}", fontsize=9)
-    ax.legend(fontsize=7, loc="best")
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7, loc="best")
     ax.grid(alpha=0.3)
     return to_png(fig)
 

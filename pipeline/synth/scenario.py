@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from functools import cached_property
+from typing import Callable
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -140,12 +141,16 @@ class Scenario:
     impact_position_mm : float or None
         Arc length of the impact point (the wet zone grows around it); None: L/2.
     spreading_max_mm : float
-        Delta_max of the spreading law.
+        Delta_max of the spreading law (with ``spreading_law``: set to its
+        largest value over the frames).
     spreading_rise_s : float
         Time from impact to Delta_max: Delta = Delta_max sqrt(sin(pi t' / (2 t_rise))).
     spreading_relax : float
         Fraction of Delta_max lost afterwards, exponentially with time constant
         ``spreading_relax_s`` (0: contact lines pinned at Delta_max).
+    spreading_law : callable or None
+        Delta(t') in mm as a function of the time since impact t' (s, > 0),
+        replacing the built-in law; checked at every frame when built.
     contact_asymmetry : float
         a in (-1, 1): S1 = s_c - Delta (1 - a) / 2, S2 = s_c + Delta (1 + a) / 2.
     liquid_area_mm2 : float or None
@@ -191,6 +196,7 @@ class Scenario:
     spreading_rise_s: float = 1.5e-3
     spreading_relax: float = 0.1
     spreading_relax_s: float = 3e-3
+    spreading_law: Callable[[float], float] | None = field(default=None, repr=False)
     contact_asymmetry: float = 0.0
     liquid_area_mm2: float | None = None
     fold: str = "none"
@@ -255,6 +261,19 @@ class Scenario:
         sc = self.impact_s_mm
         if not (0.0 < sc < self.strip_length_mm):
             raise ParameterError(f"impact_position_mm {sc!r} must lie on the strip (0, L)", source=src)
+        if self.spreading_law is not None:
+            if self.fold == "given":
+                raise ParameterError("spreading_law does not apply to a centreline history (its contact lines "
+                                     "are given)", source=src)
+            if not callable(self.spreading_law):
+                raise ParameterError("spreading_law must be a function of the time since impact (s)", source=src)
+            k0 = int(math.floor(self.impact_frame)) + 1
+            vals = np.array([float(self.spreading_law(k / self.fps - self.impact_time_s))
+                             for k in range(k0, self.n_frames)])
+            if not np.all(np.isfinite(vals)) or np.any(vals < 0):
+                raise ParameterError("spreading_law must give finite values >= 0 (mm) at every frame after impact",
+                                     source=src)
+            object.__setattr__(self, "spreading_max_mm", float(max(vals.max(), 1e-9)))
         if self.fold != "given":
             d = self.spreading_max_mm
             a = self.contact_asymmetry
@@ -416,6 +435,8 @@ class Scenario:
         tp = t - self.impact_time_s
         if tp <= 0:
             return 0.0
+        if self.spreading_law is not None:
+            return float(self.spreading_law(tp))
         tr = self.spreading_rise_s
         if tp < tr:
             return self.spreading_max_mm * math.sqrt(math.sin(0.5 * math.pi * tp / tr))

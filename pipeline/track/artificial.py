@@ -71,7 +71,8 @@ def polyline_distance(shape: tuple[int, int], pts: np.ndarray, half_thickness: f
     end = (idx == 0) & (along < 0) | (idx == fx.size - 1) & (along > 0)
     sd_w = np.where(end, np.maximum(np.abs(side_w) - half_thickness, np.abs(along)), d - half_thickness)
     sd = np.full(shape, 1e3)
-    side = np.full(shape, -1e3)
+    # far from the strip: above it is its upper side
+    side = np.where(np.arange(shape[0])[:, None] < fy.mean(), 1e3, -1e3) * np.ones((1, shape[1]))
     sd[y0:y1, x0:x1] = sd_w.reshape(y1 - y0, x1 - x0)
     side[y0:y1, x0:x1] = side_w.reshape(y1 - y0, x1 - x0)
     return sd, side
