@@ -69,18 +69,22 @@ def test_stability_changes_at_each_fold(fig6):
     assert folds >= 1
 
 
-def test_dynamic_end_state_is_a_stable_equilibrium_on_the_predicted_branch(fig6):
+@pytest.mark.parametrize("delta, drag, duration, state", [(2.5, 1.04, 30.0, "open"),
+                                                         (4.0, 0.3, 60.0, "encapsulated")])
+def test_dynamic_end_state_is_a_stable_equilibrium_on_the_predicted_branch(fig6, delta, drag, duration, state):
     from pipeline.sim.scene import Scene
     from pipeline.sim.simulate import simulate
     s, branches = fig6
-    scene = Scene.from_dict({"strip": {"length": 4.6, "segments": N}, "drop": {"area": 1.5, "spreading": 2.5},
-                             "forces": {"drag": 1.04}, "run": {"duration": 30.0}})
-    x = np.asarray(simulate(scene).x[-1])
+    scene = Scene.from_dict({"strip": {"length": 4.6, "segments": N}, "drop": {"area": 1.5, "spreading": delta},
+                             "forces": {"drag": drag}, "run": {"duration": duration}})
+    res = simulate(scene)
+    assert res.final_state == state
+    x = np.asarray(res.x[-1])
     m = StripDropEnergy(s)
-    u, ok = newton(m, m.reduce(theta_of(x)), 2.5)
+    u, ok = newton(m, m.reduce(theta_of(x)), delta)
     assert ok
-    p = _point(m, u, 2.5)
-    assert p.stable
+    p = _point(m, u, delta)
+    assert p.stable and not p.crossing
     assert shape_distance(p.x, x) < 1e-3                  # the dynamics stopped on this equilibrium
     assert on_branch(branches, p, 0.05, m.ds)             # ... which the continuation had found
 

@@ -11,7 +11,7 @@ import importlib
 
 from pipeline.errors import ParameterError
 
-BENCHMARKS = ("sim", "stability", "track", "fit")
+BENCHMARKS = ("sim", "stability", "track", "fit", "io")
 
 
 def _run(args) -> int:

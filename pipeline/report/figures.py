@@ -26,6 +26,12 @@ def to_png(fig) -> bytes:
     return buf.getvalue()
 
 
+def _legend(ax, **kw) -> None:
+    """A legend only when something is labelled."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(**kw)
+
+
 def _num(v) -> float:
     try:
         x = float(v)
@@ -63,7 +69,7 @@ def collapse_plot(data: pd.DataFrame, fit: dict) -> bytes:
         ax.plot(w, a * w ** n, "k-", label=f"{a:.3f} We^{n:.2f}")
     ax.set_xlabel("We = rho U^2 R / gamma")
     ax.set_ylabel("(Delta - Delta0) / 2R")
-    ax.legend(fontsize=7)
+    _legend(ax, fontsize=7)
     ax.grid(alpha=0.3)
     return to_png(fig)
 
@@ -105,8 +111,7 @@ def phase_diagram(sweep: pd.DataFrame | None, experiments: pd.DataFrame, area: f
     ax.set_ylabel("L / l_ec")
     if area is not None:
         ax.set_title(f"grid at A / l_ec^2 = {area:.3g}", fontsize=9)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=7, loc="best")
+    _legend(ax, fontsize=7, loc="best")
     ax.grid(alpha=0.3)
     return to_png(fig)
 
@@ -135,7 +140,7 @@ def _phase_line(sweep: pd.DataFrame, ex: pd.DataFrame, length: float, area: floa
     ax.set_ylabel("encapsulation (simulated)")
     ax.set_ylim(0, 1.05)
     ax.set_title(f"L / l_ec = {length:.3g}" + (f", A / l_ec^2 = {area:.3g}" if area is not None else ""), fontsize=9)
-    ax.legend(fontsize=6, loc="lower right")
+    _legend(ax, fontsize=6, loc="lower right")
     ax.grid(alpha=0.3)
     return to_png(fig)
 
@@ -156,7 +161,7 @@ def delta_scatter(experiments: pd.DataFrame) -> bytes:
         lo, hi = float(min(x[ok].min(), y[ok].min())), float(max(x[ok].max(), y[ok].max()))
         pad = 0.05 * (hi - lo + 1e-9)
         ax.plot([lo - pad, hi + pad], [lo - pad, hi + pad], "k--", lw=1, label="y = x")
-        ax.legend(fontsize=7)
+        _legend(ax, fontsize=7)
     ax.set_xlabel("Delta measured (mm)")
     ax.set_ylabel("Delta predicted (mm)")
     ax.grid(alpha=0.3)
@@ -182,7 +187,7 @@ def error_budget(experiments: pd.DataFrame) -> bytes:
     ax.set_xticks(idx)
     ax.set_xticklabels(ex["id"].astype(str), rotation=45, ha="right", fontsize=7)
     ax.set_ylabel("shape error / L")
-    ax.legend(fontsize=7)
+    _legend(ax, fontsize=7)
     ax.grid(alpha=0.3, axis="y")
     return to_png(fig)
 
@@ -205,7 +210,7 @@ def work_precision(points: pd.DataFrame) -> bytes:
     ax.set_xlabel("wall time of the run (s)")
     ax.set_ylabel("final-shape error vs fine run / L")
     if points["id"].nunique() <= 12:
-        ax.legend(fontsize=6)
+        _legend(ax, fontsize=6)
     ax.grid(alpha=0.3, which="both")
     return to_png(fig)
 
@@ -242,7 +247,7 @@ def shapes(curves: Sequence[tuple[np.ndarray, str, str]], title: str) -> bytes:
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("z (mm)")
     ax.set_title(title, fontsize=8)
-    ax.legend(fontsize=6, loc="best")
+    _legend(ax, fontsize=6, loc="best")
     ax.grid(alpha=0.3)
     return to_png(fig)
 
@@ -257,7 +262,7 @@ def overlays(groups: Sequence[tuple[str, np.ndarray, np.ndarray]]) -> bytes:
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_title(t, fontsize=7)
         ax.tick_params(labelsize=6)
-    axes[0][0].legend(fontsize=6)
+    _legend(axes[0][0], fontsize=6)
     return to_png(fig)
 
 
@@ -275,6 +280,6 @@ def delta_time(t_ms: np.ndarray, delta_mm: np.ndarray, predicted: float, stderr:
         ax.axvline(impact_ms, color="grey", ls=":", label="impact")
     ax.set_xlabel("t (ms)")
     ax.set_ylabel("Delta (mm)")
-    ax.legend(fontsize=6)
+    _legend(ax, fontsize=6)
     ax.grid(alpha=0.3)
     return to_png(fig)

@@ -563,17 +563,27 @@ def _parse_range(text: str) -> tuple[float, float]:
     return lo, hi
 
 
-def dynamic_seeds(settings: BranchSettings, deltas=(2.5, 4.0), drag: float = 1.04, duration: float = 30.0):
-    """End states of dynamic runs (flat start, at rest) of :func:`pipeline.sim.simulate`, as (Delta, x)."""
+#: dynamic runs whose end states seed the branches: (Delta, drag, duration); flat start at rest.
+#: The figure-5 runs (drag 1.04) run to rest; the low-drag run reaches the wrapped state.
+DYNAMIC_SEEDS = ((2.5, 1.04, 30.0), (4.0, 1.04, 30.0), (4.0, 0.3, 60.0))
+
+
+def dynamic_seeds(settings: BranchSettings, runs=DYNAMIC_SEEDS):
+    """End states of dynamic runs of :func:`pipeline.sim.simulate.simulate`, as a list of (Delta, x).
+
+    ``x`` has shape (N+1, 2); the runs use the settings' length, area,
+    segments and drop centre, no gravity, flat start at rest.
+    """
     from pipeline.sim.scene import Scene
     from pipeline.sim.simulate import simulate
     out = []
-    for d in deltas:
+    for d, drag, duration in runs:
         if not settings.spreading[0] <= d <= settings.spreading[1]:
             continue
         scene = Scene.from_dict({"strip": {"length": settings.length, "segments": settings.segments},
                                  "drop": {"area": settings.area, "spreading": d, "center": settings.mid},
-                                 "forces": {"drag": drag}, "run": {"duration": duration}}, name=f"seed{d:g}")
+                                 "forces": {"drag": drag}, "run": {"duration": duration}},
+                                name=f"seed Delta={d:g} drag={drag:g}")
         res = simulate(scene)
         out.append((d, np.asarray(res.x[-1])))
     return out
