@@ -363,8 +363,14 @@ def test_from_centerlines_follows_the_given_history():
         assert np.abs(got[::5] - want[::5]).max() < 2e-3   # spline vs linear between coarse nodes
         assert np.allclose(sc.centerline_mm(times[k // 4], s), xz[k // 4], atol=1e-12)
     tf = truth_frames(sc)
-    w = tf.phase == "contact"
+    t_first = times[np.isfinite(cl)][0]
+    w = tf.time_s >= t_first
     assert np.allclose(tf.contact_left_mm[w], np.interp(tf.time_s[w], times, cl))
+    # between the impact instant and the first sample with contacts the wet zone grows from the impact point
+    early = (tf.phase == "contact") & ~w
+    assert early.sum() == 3
+    grow = tf.spreading_mm[early].to_numpy()
+    assert np.all(np.diff(grow) > 0) and grow[-1] < cr[np.isfinite(cr)][0] - cl[np.isfinite(cl)][0]
     img = Renderer(sc, CLEAN).ideal(60)
     assert img.min() < 0.2
     with pytest.raises(ParameterError, match="xz_mm"):

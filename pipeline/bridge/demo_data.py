@@ -169,13 +169,36 @@ def generate(out: str | Path = REPO_ROOT / "data" / "demo", strip: DemoStrip = D
     return truth
 
 
+def scan(strip: DemoStrip = DemoStrip(), segments: int = 30, n: int = 7) -> list[dict]:
+    """Simulated final state against Delta for each demo radius (to choose the demo's speeds)."""
+    from pipeline.bridge.simapi import Scene, simulate
+    model = StripModel.from_meta(strip.meta())
+    rows = []
+    for R in TRUE_DELTA0_MM:
+        for delta in np.linspace(TRUE_DELTA0_MM[R] + 0.5, 0.9 * strip.strip_length_mm, n):
+            scene, _ = scene_dict(model, R, float(delta), None, strip.duration_tau,
+                                  BridgeSettings(segments=segments, n_output=5))
+            res = simulate(Scene.from_dict(scene), progress=False)
+            we = ((delta - TRUE_DELTA0_MM[R]) / (2 * R * TRUE_PREFACTOR)) ** (1 / TRUE_EXPONENT)
+            u = math.sqrt(we * strip.surface_tension_n_m / (strip.liquid_density_kg_m3 * R * 1e-3))
+            rows.append({"radius_mm": R, "delta_mm": float(delta), "speed_m_s": u, "final_state": res.final_state,
+                         "encapsulation": float(res.encapsulation)})
+            print(f"R {R} mm  Delta {delta:.2f} mm  U {u:.2f} m/s  -> {res.final_state} "
+                  f"({res.encapsulation:.3f})", flush=True)
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m pipeline.bridge.demo_data", description=__doc__.split("\n\n")[0])
     p.add_argument("--out", default=str(REPO_ROOT / "data" / "demo"), help="output folder (default data/demo)")
     p.add_argument("--workers", type=int, default=None, help="local processes (default: CPU count)")
     p.add_argument("--segments", type=int, default=40, help="strip segments of the simulations (default 40)")
+    p.add_argument("--scan", action="store_true", help="only print the simulated final state against Delta")
     args = p.parse_args(argv)
     t0 = time.perf_counter()
+    if args.scan:
+        scan()
+        return 0
     truth = generate(args.out, segments=args.segments, workers=args.workers)
     states = [r["final_state_true"] for r in truth["recordings"].values()]
     size = sum(f.stat().st_size for f in Path(args.out).iterdir() if f.is_file())

@@ -5,8 +5,8 @@ is not one of its own or its neighbours' segments, and resolved like the
 support: the approaching normal velocity is removed by an inelastic impulse
 (shared between the node and the segment's two nodes by their masses), the
 pair is pushed back to the distance ``delta``, then the segment lengths and
-the velocity constraints are restored.  The pair search is O(N^2) with a
-bounding-box cut (fine up to a few hundred segments).
+the velocity constraints are restored.  The pair search is a sort-and-sweep along the
+strip's longer axis (O(N log N) for strips that do not fold onto one line).
 """
 
 from __future__ import annotations
@@ -18,13 +18,28 @@ from numba import njit
 
 
 @njit(cache=True)
+def _sweep_axis(q):
+    """0 to sweep along x, 1 along z (the axis of larger extent)."""
+    ex = q[:, 0].max() - q[:, 0].min()
+    ez = q[:, 1].max() - q[:, 1].min()
+    return 0 if ex >= ez else 1
+
+
+@njit(cache=True)
 def find_pairs(q, delta, max_pairs):
-    """Node-segment pairs closer than delta.
+    """Node-segment pairs closer than delta (node not on the segment or its neighbours).
+
+    Sort-and-sweep along the longer axis: O(N log N + N k), k the number of
+    nodes within a segment's band.
 
     Returns an array (n_pairs, 6): node k, segment j, fraction a, distance, normal nx, nz
     (unit vector from the segment's closest point to the node).
     """
     n = q.shape[0]
+    ax = _sweep_axis(q)
+    key = q[:, ax].copy()
+    order = np.argsort(key)
+    skey = key[order]
     out = np.zeros((max_pairs, 6))
     cnt = 0
     for j in range(n - 1):
@@ -32,9 +47,15 @@ def find_pairs(q, delta, max_pairs):
         x1, z1 = q[j + 1, 0], q[j + 1, 1]
         xmin, xmax = min(x0, x1) - delta, max(x0, x1) + delta
         zmin, zmax = min(z0, z1) - delta, max(z0, z1) + delta
+        lo = xmin if ax == 0 else zmin
+        hi = xmax if ax == 0 else zmax
         ex, ez = x1 - x0, z1 - z0
         e2 = ex * ex + ez * ez
-        for k in range(n):
+        i0 = np.searchsorted(skey, lo)
+        for ii in range(i0, n):
+            if skey[ii] > hi:
+                break
+            k = order[ii]
             if k >= j - 1 and k <= j + 2:
                 continue
             px, pz = q[k, 0], q[k, 1]
@@ -69,25 +90,44 @@ def _cross(ax, az, bx, bz):
 
 
 @njit(cache=True)
+def _segments_intersect(q, i, j):
+    px, pz = q[i, 0], q[i, 1]
+    rx, rz = q[i + 1, 0] - px, q[i + 1, 1] - pz
+    sx0, sz0 = q[j, 0], q[j, 1]
+    sx, sz = q[j + 1, 0] - sx0, q[j + 1, 1] - sz0
+    if max(pz, pz + rz) < min(sz0, sz0 + sz) or max(sz0, sz0 + sz) < min(pz, pz + rz):
+        return False
+    if max(px, px + rx) < min(sx0, sx0 + sx) or max(sx0, sx0 + sx) < min(px, px + rx):
+        return False
+    den = _cross(rx, rz, sx, sz)
+    if den == 0.0:
+        return False
+    t = _cross(sx0 - px, sz0 - pz, sx, sz) / den
+    u = _cross(sx0 - px, sz0 - pz, rx, rz) / den
+    return 0.0 < t < 1.0 and 0.0 < u < 1.0
+
+
+@njit(cache=True)
 def strip_crosses_itself(q):
-    """True when two non-adjacent segments intersect."""
+    """True when two non-adjacent segments intersect (sort-and-sweep on segment bounds)."""
     n = q.shape[0]
-    for i in range(n - 1):
-        for j in range(i + 2, n - 1):
-            px, pz = q[i, 0], q[i, 1]
-            rx, rz = q[i + 1, 0] - px, q[i + 1, 1] - pz
-            sx0, sz0 = q[j, 0], q[j, 1]
-            sx, sz = q[j + 1, 0] - sx0, q[j + 1, 1] - sz0
-            if max(px, px + rx) < min(sx0, sx0 + sx) or max(sx0, sx0 + sx) < min(px, px + rx):
+    ax = _sweep_axis(q)
+    m = n - 1
+    lo = np.empty(m)
+    hi = np.empty(m)
+    for i in range(m):
+        lo[i] = min(q[i, ax], q[i + 1, ax])
+        hi[i] = max(q[i, ax], q[i + 1, ax])
+    order = np.argsort(lo)
+    for a in range(m):
+        i = order[a]
+        for b in range(a + 1, m):
+            j = order[b]
+            if lo[j] > hi[i]:
+                break
+            if abs(i - j) < 2:
                 continue
-            if max(pz, pz + rz) < min(sz0, sz0 + sz) or max(sz0, sz0 + sz) < min(pz, pz + rz):
-                continue
-            den = _cross(rx, rz, sx, sz)
-            if den == 0.0:
-                continue
-            t = _cross(sx0 - px, sz0 - pz, sx, sz) / den
-            u = _cross(sx0 - px, sz0 - pz, rx, rz) / den
-            if 0.0 < t < 1.0 and 0.0 < u < 1.0:
+            if _segments_intersect(q, min(i, j), max(i, j)):
                 return True
     return False
 

@@ -55,7 +55,9 @@ class BranchSettings:
     gravity : float
         G = mu g l_ec^3 / B (requires ``support``).
     support : bool
-        Rigid support at z = 0 (not available for equilibria yet; refused).
+        Rigid support at z = 0 (a stiff penalty on the nodes below it).
+    penalty : float
+        Stiffness of the support penalty per unit length (units B / l_ec^4).
     step : float
         Initial continuation step (in the norm ||dtheta||_L2 + |dDelta|).
     max_points : int
@@ -69,6 +71,7 @@ class BranchSettings:
     center: float | None = None
     gravity: float = 0.0
     support: bool = False
+    penalty: float = 1e5
     step: float = 0.05
     max_points: int = 600
 
@@ -87,12 +90,13 @@ class BranchSettings:
         if hi / 2 > min(c, L - c) * (1 + 1e-12):
             raise ParameterError(f"spreading HI = {hi} does not fit on the strip: the wet zone centred at "
                                  f"{c:g} reaches past an end of a strip of length {L:g}")
-        if self.support:
-            raise ParameterError("equilibria on the support (--support) are not available yet; "
-                                 "run without --support (and without gravity)")
-        if self.gravity:
+        if self.gravity and not self.support:
             raise ParameterError("gravity without a support has no equilibrium for a free strip; "
-                                 "equilibria with gravity need --support, which is not available yet")
+                                 "add --support")
+        if not (math.isfinite(self.gravity) and self.gravity >= 0):
+            raise ParameterError(f"gravity must be >= 0, got {self.gravity!r}")
+        if not self.penalty > 0:
+            raise ParameterError(f"penalty must be > 0, got {self.penalty!r}")
         if not self.step > 0 or int(self.max_points) < 2:
             raise ParameterError("step must be > 0 and max_points >= 2")
 
@@ -108,10 +112,14 @@ class BranchSettings:
 # ----------------------------------------------------------------------------- the energy
 
 class StripDropEnergy:
-    """Energy of the strip + drop in reduced angle coordinates ``u`` (shape (N-1,)).
+    """Energy of the strip + drop in reduced coordinates ``u``.
 
-    ``theta = insert(u, m, 0)`` with m = N // 2 (the gauge); the left end
-    sits at the origin.
+    Without support: ``u`` has shape (N-1,), ``theta = insert(u, m, 0)``
+    with m = N // 2 (the gauge: rotation), the left end at the origin.
+    With the support (z >= 0) and weight G: ``u = (z0, theta)`` of shape
+    (N+1,): the left end at (0, z0) (horizontal translation removed; gravity
+    and the support fix the rest), the support enforced by the penalty
+    ``penalty/2 * ds * sum_k min(z_k, 0)^2`` on the nodes.
     """
 
     def __init__(self, settings: BranchSettings):
@@ -119,35 +127,66 @@ class StripDropEnergy:
         self.n = settings.segments
         self.ds = settings.ds
         self.m = self.n // 2
+        self.support = bool(settings.support)
+        self.gravity = float(settings.gravity)
+        self.penalty = float(settings.penalty)
 
     # coordinates
     def theta(self, u: np.ndarray) -> np.ndarray:
+        if self.support:
+            return u[1:]
         return np.insert(u, self.m, 0.0)
 
-    def reduce(self, theta: np.ndarray) -> np.ndarray:
+    def reduce(self, theta: np.ndarray, z0: float = 0.0) -> np.ndarray:
+        if self.support:
+            return np.concatenate(([z0], theta))
         return np.delete(theta - theta[self.m], self.m)
 
+    def from_nodes(self, x: np.ndarray) -> np.ndarray:
+        """Reduced coordinates of a node polyline x (shape (N+1, 2))."""
+        x = np.asarray(x, float)
+        return self.reduce(theta_of(x), float(x[0, 1]))
+
     def nodes(self, u: np.ndarray) -> np.ndarray:
-        """Node positions X, shape (N+1, 2), from reduced angles u."""
+        """Node positions X, shape (N+1, 2), from reduced coordinates u."""
         th = self.theta(u)
         x = np.zeros((self.n + 1, 2))
         x[1:, 0] = np.cumsum(self.ds * np.cos(th))
         x[1:, 1] = np.cumsum(self.ds * np.sin(th))
+        if self.support:
+            x[:, 1] += u[0]
         return x
 
     def wet(self, delta: float) -> tuple[float, float]:
         c, h, L = self.s.mid, 0.5 * delta, self.s.length
         return max(0.0, c - h), min(L, c + h)
 
+    def _node_potential(self, x: np.ndarray) -> float:
+        e = 0.0
+        if self.gravity:
+            z = x[:, 1]
+            e += self.gravity * self.ds * float(np.sum(0.5 * (z[1:] + z[:-1])))
+        if self.support:
+            neg = np.minimum(x[:, 1], 0.0)
+            e += 0.5 * self.penalty * self.ds * float(np.dot(neg, neg))
+        return e
+
+    def _node_potential_gradient(self, x: np.ndarray, G: np.ndarray) -> None:
+        if self.gravity:
+            w = np.full(self.n + 1, self.gravity * self.ds)
+            w[0] *= 0.5
+            w[-1] *= 0.5
+            G[:, 1] += w
+        if self.support:
+            G[:, 1] += self.penalty * self.ds * np.minimum(x[:, 1], 0.0)
+
     # energy and gradient
     def energy(self, u: np.ndarray, delta: float) -> float:
-        th = self.theta(u)
-        d = np.diff(th)
-        eb = 0.5 * float(np.dot(d, d)) / self.ds
-        s1, s2 = self.wet(delta)
-        return eb + _drop.capillary_energy(self.nodes(u), s1, s2, self.s.area, ds=self.ds)
+        eb, ec = self.parts(u, delta)
+        return eb + ec + self._node_potential(self.nodes(u))
 
     def parts(self, u: np.ndarray, delta: float) -> tuple[float, float]:
+        """(bending, capillary) energies."""
         th = self.theta(u)
         d = np.diff(th)
         s1, s2 = self.wet(delta)
@@ -155,18 +194,22 @@ class StripDropEnergy:
                                                                             ds=self.ds)
 
     def gradient(self, u: np.ndarray, delta: float) -> np.ndarray:
-        """dE/du, shape (N-1,)."""
+        """dE/du, shape of u."""
         th = self.theta(u)
         d = np.diff(th) / self.ds
         g = np.zeros(self.n)
         g[1:] += d
         g[:-1] -= d
         s1, s2 = self.wet(delta)
-        G = _drop.capillary_gradient(self.nodes(u), s1, s2, self.s.area, ds=self.ds)
+        x = self.nodes(u)
+        G = _drop.capillary_gradient(x, s1, s2, self.s.area, ds=self.ds)
+        self._node_potential_gradient(x, G)
         # X_k depends on theta_i for k > i: dX_k/dtheta_i = ds (-sin, cos)
         suffix = np.cumsum(G[::-1], axis=0)[::-1]            # sum_{k >= j} G_k
         tail = suffix[1:]                                   # sum_{k > i} G_k, i = 0..N-1
         g += self.ds * (-np.sin(th) * tail[:, 0] + np.cos(th) * tail[:, 1])
+        if self.support:
+            return np.concatenate(([suffix[0, 1]], g))
         return np.delete(g, self.m)
 
     def hessian(self, u: np.ndarray, delta: float, h: float = 1e-6) -> np.ndarray:
@@ -397,7 +440,10 @@ def wrapped_guess(model: StripDropEnergy, delta: float, turn: float) -> np.ndarr
     k = turn / max(delta, model.ds)
     # the drop sits on the upper side: the strip curls upward around it (counter-clockwise)
     th = k * (np.clip(s, s1, s2) - model.s.mid)
-    return model.reduce(th)
+    u = model.reduce(th)
+    if model.support:                               # rest the lowest node on the support
+        u[0] = -float(np.min(model.nodes(u)[:, 1]))
+    return u
 
 
 def on_branch(branches: list[list[Point]], p: Point, tol: float, ds: float) -> bool:
@@ -468,10 +514,10 @@ def compute_branches(settings: BranchSettings, seeds: list[tuple[float, np.ndarr
             log(f"equilibria: branch {len(branches) - 1} from {label} at Delta = {delta:g}: {len(br)} points, "
                 f"Delta in [{min(q.delta for q in br):.3f}, {max(q.delta for q in br):.3f}]")
 
-    add_from(np.zeros(model.n - 1), lo, "the flat state")
+    add_from(model.reduce(np.zeros(model.n)), lo, "the flat state")
     for d, x in seeds:
         if lo <= d <= hi:
-            add_from(model.reduce(theta_of(x)), d, "a given shape")
+            add_from(model.from_nodes(x), d, "a given shape")
     for d in (hi, 0.5 * (lo + hi)):
         for t in turns:
             add_from(wrapped_guess(model, d, t), d, f"a wrapped shape (turn {t / math.pi:.2f} pi)")
@@ -572,7 +618,7 @@ def dynamic_seeds(settings: BranchSettings, runs=DYNAMIC_SEEDS):
     """End states of dynamic runs of :func:`pipeline.sim.simulate.simulate`, as a list of (Delta, x).
 
     ``x`` has shape (N+1, 2); the runs use the settings' length, area,
-    segments and drop centre, no gravity, flat start at rest.
+    segments, drop centre, gravity and support; flat start at rest.
     """
     from pipeline.sim.scene import Scene
     from pipeline.sim.simulate import simulate
@@ -582,7 +628,9 @@ def dynamic_seeds(settings: BranchSettings, runs=DYNAMIC_SEEDS):
             continue
         scene = Scene.from_dict({"strip": {"length": settings.length, "segments": settings.segments},
                                  "drop": {"area": settings.area, "spreading": d, "center": settings.mid},
-                                 "forces": {"drag": drag}, "run": {"duration": duration}},
+                                 "forces": {"drag": drag, "gravity": settings.gravity,
+                                            "support": settings.support},
+                                 "run": {"duration": duration}},
                                 name=f"seed Delta={d:g} drag={drag:g}")
         res = simulate(scene)
         out.append((d, np.asarray(res.x[-1])))

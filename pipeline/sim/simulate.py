@@ -162,6 +162,11 @@ class _Run:
         return self.drag is None and self.support is None
 
 
+def _drop_fits(g, ds) -> bool:
+    """False when the cap cannot be built: the contact points (nearly) coincide, phi -> +-2 pi."""
+    return g.c >= 1e-6 * ds and abs(g.phi) < 2 * math.pi - 1e-6 and math.isfinite(g.lam)
+
+
 def _fail(scene, t, what):
     raise SimulationError(f"{what} at t = {t:.6g} tau; the run was stopped (try a smaller run.tolerance "
                           f"or more segments)", source=f"scene {scene.name}")
@@ -214,6 +219,7 @@ def simulate(scene: Scene, progress: bool = False) -> SimResult:
     Ekin_max = 0.5 * float(np.dot(R.m, (v * v).sum(axis=1)))
     events: list[str] = []
     seen: set[str] = set()
+    completed = True
 
     def event(key, msg):
         if key not in seen:
@@ -238,6 +244,9 @@ def simulate(scene: Scene, progress: bool = False) -> SimResult:
 
     record(0.0, q, v)
     t = 0.0
+    if R.cap is not None and not _drop_fits(R.cap.geometry(q), ds):
+        event("area", "the drop area could not be fitted at t = 0: the contact points coincide; run stopped")
+        completed = False
     h = min(T / 100.0, 0.05 * math.sqrt(tol) * 10.0, times[1] - times[0] if len(times) > 1 else T)
     h = max(h, 1e-8 * T)
     h_min = 1e-12 * max(T, 1.0)
@@ -248,11 +257,10 @@ def simulate(scene: Scene, progress: bool = False) -> SimResult:
     max_cerr = constraint_error(q, ds)
     delta_self = 0.5 * ds
     max_pairs = 4 * n
-    completed = True
     E_limit = abs(E0) + 10.0 * (abs(E0) + 1.0)
     bar = progress_bar(total=T, desc=f"simulate {scene.name}", unit="tau") if progress else None
     try:
-        while t < T * (1 - 1e-14):
+        while completed and t < T * (1 - 1e-14):
             if steps >= run.max_steps:
                 _fail(scene, t, f"more than run.max_steps = {run.max_steps} steps needed")
             # land exactly on the next output time
@@ -351,7 +359,7 @@ def simulate(scene: Scene, progress: bool = False) -> SimResult:
             # drop events
             if R.cap is not None:
                 g = R.cap.geometry(q1)
-                if g.c < 1e-6 * ds or abs(g.phi) > 2 * math.pi - 1e-6:
+                if not _drop_fits(g, ds):
                     event("area", f"the drop area could not be fitted at t = {t + h:.4g}: the contact points "
                                   f"met (chord {g.c:.2e}); run stopped")
                     completed = False

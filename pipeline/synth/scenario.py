@@ -446,9 +446,17 @@ class Scenario:
     def contacts_mm(self, t: float) -> tuple[float, float]:
         """Contact-line arc lengths (S1, S2) at time t, mm; NaN before impact."""
         if self.history is not None:
-            if t <= self.impact_time_s:
+            ti = self.impact_time_s
+            if t <= ti:
                 return np.nan, np.nan
-            _, s1, s2 = self.history.state(t)
+            h = self.history
+            first = int(np.argmax(np.isfinite(h.contact_left_mm)))
+            t_first = h.times_s[first]
+            if t < t_first:   # after impact, before the first sample with contacts: grow from the impact point
+                w = (t - ti) / (t_first - ti)
+                sc = self.impact_s_mm
+                return (sc + w * (h.contact_left_mm[first] - sc), sc + w * (h.contact_right_mm[first] - sc))
+            _, s1, s2 = h.state(t)
             return float(s1), float(s2)
         if t <= self.impact_time_s:
             return np.nan, np.nan

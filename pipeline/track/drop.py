@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from skimage.filters import threshold_otsu
 
 from pipeline.track.image import sample
 
@@ -139,10 +140,15 @@ def rough_drop(feature: np.ndarray, allowed: np.ndarray, min_radius_px: float = 
     vals = feature[allowed]
     if vals.size == 0:
         return None
-    top = float(np.percentile(vals, 99.9))
-    if top < 0.08:
+    vals = vals[:: max(1, vals.size // 50000)]
+    # features against background: Otsu's threshold on the feature map (a small
+    # bright highlight or spot inside the drop does not move it much)
+    thr = float(threshold_otsu(vals))
+    bg = float(np.median(vals))
+    spread = 1.4826 * float(np.median(np.abs(vals - bg))) + 1e-6
+    if thr - bg < max(0.04, 5 * spread):
         return None
-    mask = ((feature > level * top) & allowed).astype(np.uint8)
+    mask = ((feature > thr) & allowed).astype(np.uint8)
     n, labels, stats, cent = cv2.connectedComponentsWithStats(mask, connectivity=8)
     best = None
     for i in range(1, n):
