@@ -38,7 +38,7 @@ def test_sweep_grid_equals_direct_simulations_and_is_cached(tmp_path):
     from pipeline.sim import Scene, simulate
     out = tmp_path / "sw"
     args = [sys.executable, "-m", "pipeline", "sweep", "--out", str(out), "--spreading", "2:4:3", "--length", "4.6",
-            "--area", "1.5", "--duration", "1.5", "--segments", "20", "--workers", "2"]
+            "--area", "1.5", "--duration", "1.5", "--segments", "20", "--drag", "1.04", "--workers", "2"]
     r = subprocess.run(args, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-1500:]
     df = pd.read_csv(out / "sweep.csv")

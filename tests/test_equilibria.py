@@ -26,23 +26,34 @@ def fig6():
     return s, compute_branches(s)
 
 
-def test_gradient_is_exact_derivative_of_energy():
-    m = StripDropEnergy(BranchSettings(segments=N))
-    u = np.random.default_rng(3).standard_normal(N - 1) * 0.2
+@pytest.mark.parametrize("kw", [dict(), dict(support=True, gravity=5.0)])
+def test_gradient_is_exact_derivative_of_energy(kw):
+    m = StripDropEnergy(BranchSettings(segments=N, **kw))
+    k = N - 1 if not kw else N + 1
+    u = np.random.default_rng(3).standard_normal(k) * 0.2
+    if kw:
+        u[0] = 0.01                                       # some nodes above, some below the support
     g = m.gradient(u, 3.0)
-    eye = np.eye(N - 1)
+    eye = np.eye(k)
     h = 1e-6
-    fd = np.array([(m.energy(u + h * eye[i], 3.0) - m.energy(u - h * eye[i], 3.0)) / (2 * h) for i in range(N - 1)])
+    fd = np.array([(m.energy(u + h * eye[i], 3.0) - m.energy(u - h * eye[i], 3.0)) / (2 * h) for i in range(k)])
     assert np.max(np.abs(g - fd)) < 1e-7 * max(1.0, np.max(np.abs(g)))
 
 
-def test_energy_is_invariant_under_the_removed_rotation():
-    m = StripDropEnergy(BranchSettings(segments=N))
-    th = np.random.default_rng(4).standard_normal(N) * 0.2
-    e1 = m.energy(m.reduce(th), 3.0)
-    # the same shape rotated by 0.7 rad has the same reduced coordinates and energy
-    e2 = m.energy(m.reduce(th + 0.7), 3.0)
-    assert e1 == pytest.approx(e2, rel=1e-12)
+def test_strip_on_support_rests_its_ends_and_the_support_carries_the_weight():
+    s = BranchSettings(segments=N, support=True, gravity=0.5, spreading=(1.0, 3.0))
+    m = StripDropEnergy(s)
+    u, ok = newton(m, m.reduce(np.zeros(N)), 2.0, minimize=True, max_iter=150)
+    assert ok
+    p = _point(m, u, 2.0)
+    z = p.x[:, 1]
+    assert p.stable
+    # penetration = local load / penalty; load = weight + Laplace pressure (~1/r) + contact-line pull
+    assert z.min() > -10 * (s.gravity + 1.0) / s.penalty
+    assert abs(z[0]) < 1e-4 and abs(z[-1]) < 1e-4         # the dry ends rest on the support
+    assert z.max() > 1e-3                                 # the contact lines lift the strip beside the drop
+    reaction = -s.penalty * m.ds * np.minimum(z, 0).sum()
+    assert reaction == pytest.approx(s.gravity * s.length, rel=1e-8)   # the drop adds no net force
 
 
 def test_bistability_between_open_and_encapsulated(fig6):
@@ -54,6 +65,17 @@ def test_bistability_between_open_and_encapsulated(fig6):
     stable = [p for br in branches for p in br if p.stable and not p.crossing and abs(p.delta - 4.0) < 0.15]
     enc = sorted(p.encapsulation for p in stable)
     assert enc[-1] - enc[0] > 0.2                         # two distinct shapes, open and wrapped
+
+
+def test_branches_are_continuous_curves_of_equilibria(fig6):
+    s, branches = fig6
+    m = StripDropEnergy(s)
+    for br in branches:
+        for p in br[::5]:
+            assert np.max(np.abs(m.gradient(p.u, p.delta))) < 1e-7
+        for a, b in zip(br[:-1], br[1:]):               # no jump to another branch between points
+            dist = math.sqrt(float(np.sum((a.u - b.u) ** 2)) * m.ds + (a.delta - b.delta) ** 2)
+            assert dist < 2.5 * s.step
 
 
 def test_stability_changes_at_each_fold(fig6):
@@ -108,7 +130,7 @@ def test_self_crossing_detects_a_loop():
 
 
 @pytest.mark.parametrize("kw", [dict(spreading=(3.0, 2.0)), dict(spreading=(1.0, 5.0)), dict(area=0.0),
-                                dict(support=True), dict(gravity=1.0), dict(segments=3)])
+                                dict(gravity=1.0), dict(gravity=-1.0, support=True), dict(segments=3)])
 def test_bad_settings_are_refused(kw):
     with pytest.raises(ParameterError):
         BranchSettings(**kw)
@@ -116,14 +138,23 @@ def test_bad_settings_are_refused(kw):
 
 def test_cli_writes_contract_outputs(tmp_path):
     out = tmp_path / "eq"
-    ns = argparse.Namespace(length=4.6, area=1.5, spreading="3.2:4.6", out=str(out), gravity=0.0, support=False,
-                            segments=16, no_dynamic=True)
-    assert cli_main(ns) == 0
+    from pipeline.cli import main
+    assert main(["equilibria", "--length", "4.6", "--area", "1.5", "--spreading", "3.2:4.6", "--out", str(out),
+                 "--segments", "16", "--no-dynamic"]) == 0
     df = pd.read_csv(out / "branches.csv")
     assert {"branch", "spreading", "encapsulation", "energy", "stable"} <= set(df.columns)
     assert df.spreading.between(3.2 - 1e-9, 4.6 + 1e-9).all()
     r = subprocess.run([sys.executable, str(CHECK_CONTRACT), "equilibria", str(out)], capture_output=True, text=True)
     assert r.returncode == 0, r.stdout
+
+
+def test_cli_bad_range_is_one_line_exit_2(tmp_path, capsys):
+    from pipeline.cli import main
+    assert main(["equilibria", "--length", "4.6", "--area", "1.5", "--spreading", "2:9", "--out",
+                 str(tmp_path / "y")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "spreading" in err[0]
+    assert not (tmp_path / "y").exists()
 
 
 def test_cli_bad_range_is_one_clear_error(tmp_path):

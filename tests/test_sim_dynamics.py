@@ -98,6 +98,8 @@ def test_fig5_selection_by_spreading_at_weak_drag():
     assert r_enc.encapsulation > r_open.encapsulation + 0.2
     assert any(e.startswith("self-contact") for e in r_enc.events)
     assert not any("passed through itself" in e for e in r_enc.events)
+    # drag and inelastic self-contact: the energy never grows
+    assert np.all(np.diff(r_enc.energy) <= 1e-9 * r_enc.energy[0])
     assert r_enc.max_constraint_error < 1e-9
 
 
@@ -123,3 +125,40 @@ def test_divergence_stops_with_a_message_naming_scene_and_time():
     sc = Scene(strip=Strip(1.0, 10), forces=Forces(gravity=1.0), run=Run(1.0, max_steps=3), name="tiny")
     with pytest.raises(SimulationError, match=r"scene tiny.*t = "):
         simulate(sc)
+
+
+def test_steps_are_set_by_accuracy_not_by_the_mesh():
+    steps = {}
+    for N in (50, 400):
+        sc = Scene(strip=Strip(4.6, N), drop=Drop(1.5, 4.0), forces=Forces(drag=1.04), run=Run(3.0, n_output=2),
+                   name=f"mesh-{N}")
+        steps[N] = simulate(sc).steps
+    # an explicit scheme would need 64 times more steps on the 8 times finer mesh
+    assert steps[400] < 2 * steps[50], steps
+
+
+def test_the_tolerance_controls_the_time_error():
+    def final(tol):
+        sc = Scene(strip=Strip(4.6, 40), drop=Drop(1.5, 4.0), forces=Forces(drag=1.04), run=Run(3.0, tol, n_output=2),
+                   name="tol")
+        r = simulate(sc)
+        return r.x[-1], r.steps
+    ref, _ = final(1e-9)
+    errs, steps = [], []
+    for tol in (1e-3, 1e-5, 1e-7):
+        x, n = final(tol)
+        errs.append(np.abs(x - ref).max())
+        steps.append(n)
+    assert errs[0] > errs[1] > errs[2]
+    assert errs[1] < 1e-3 and errs[2] < 1e-5
+    assert steps[0] < steps[1] < steps[2]
+
+
+def test_pinned_strip_swings_down_and_hangs_straight():
+    sc = Scene(strip=Strip(1.0, 20, left="pinned"), forces=Forces(gravity=10.0, drag=5.0),
+               run=Run(12.0, 1e-5, n_output=3), name="pendulum")
+    r = simulate(sc)
+    x = r.x[-1]
+    np.testing.assert_allclose(x[0], [0.0, 0.0], atol=1e-14)           # the pin holds
+    np.testing.assert_allclose(x[:, 0], 0.0, atol=1e-4)                # hangs straight down
+    np.testing.assert_allclose(x[:, 1], -np.linspace(0, 1, 21), atol=1e-4)

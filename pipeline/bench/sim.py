@@ -3,7 +3,7 @@
 Two scenes at several resolutions, each with run time, steps and error
 against the finest run; plus a baseline measured in the same run: the same
 discretisation stepped by a fixed-step explicit constrained scheme
-(RATTLE velocity Verlet, step set by stability, dt = C ds^2).
+(RATTLE velocity Verlet, step set by stability, dt = 0.5 ds^2).
 
 * Figure-5 scene (A = 1.5, L = 4.6, Delta = 4, drag 1.04, 8.4 tau, default
   tolerance); error = max node distance of the final shape to the finest run
@@ -137,13 +137,13 @@ def run_baseline(scene, C: float):
 
 def fig5_scene(N: int, tol: float | None = None):
     from pipeline.sim import Drop, Forces, Run, Scene, Strip
-    run = Run(duration=8.4, n_output=2) if tol is None else Run(duration=8.4, tolerance=tol, n_output=2)
+    run = Run(duration=8.4) if tol is None else Run(duration=8.4, tolerance=tol)
     return Scene(strip=Strip(4.6, N), drop=Drop(1.5, 4.0), forces=Forces(drag=1.04), run=run, name=f"fig5-N{N}")
 
 
 def cantilever_scene(N: int, tol: float | None = None, duration: float = 5.0):
     from pipeline.sim import Forces, Run, Scene, Strip
-    run = Run(duration=duration, n_output=2) if tol is None else Run(duration=duration, tolerance=tol, n_output=2)
+    run = Run(duration=duration) if tol is None else Run(duration=duration, tolerance=tol)
     return Scene(strip=Strip(1.0, N, left="clamped"), forces=Forces(gravity=10.0, drag=5.0), run=run,
                  name=f"cantilever-N{N}")
 
@@ -203,7 +203,7 @@ def main(argv=None) -> int:
                          final_state=r.final_state, encapsulation=r.encapsulation))
     # baseline: explicit RATTLE at the stability limit
     for N in ((25, 50) if args.quick else (25, 50, 100)):
-        C = 0.25
+        C = 0.5
         q, wall, steps, ok = run_baseline(fig5_scene(N), C)
         rows.append(dict(scene="fig5", solver=f"baseline explicit RATTLE dt={C}ds^2", segments=N, tolerance=None,
                          steps=steps, rejected=0, wall_s=wall,
@@ -227,7 +227,7 @@ def main(argv=None) -> int:
                          error=float(np.hypot(*(tip - tref))), error_to="finest run (N=%d)" % max(Ns),
                          final_state="", encapsulation=math.nan))
     for N in ((25, 50) if args.quick else (25, 50, 100)):
-        C = 0.25
+        C = 0.5
         q, wall, steps, ok = run_baseline(cantilever_scene(N), C)
         tip = q[-1]
         rows.append(dict(scene="cantilever", solver=f"baseline explicit RATTLE dt={C}ds^2", segments=N,
@@ -251,9 +251,11 @@ def main(argv=None) -> int:
              f"| heavy cantilever flat to rest, N=100, tip error < 1e-4 L: < 0.5 s | {c100.wall_s:.3f} s, "
              f"tip error {c100.error:.2e} | {'yes' if (c100.wall_s < 0.5 and c100.error < 1e-4) else 'no'} |",
              "", "## All runs", "", _markdown(df), "",
-             "Baseline: the same discretisation stepped explicitly (RATTLE) at dt = 0.25 ds^2 (its stability "
-             "limit is O(ds^2)); steps grow like N^2 while the adaptive implicit scheme's steps stay "
-             "set by accuracy."]
+             "Runs use the default tolerance (1e-4) and 201 output times unless the tolerance column says "
+             "otherwise. Baseline: the same discretisation stepped explicitly (RATTLE, velocity Verlet with "
+             "exact position and velocity projections) at dt = 0.5 ds^2, the largest step that leaves the "
+             "result unchanged (0.7 ds^2 is visibly unstable); its steps grow like N^2 while the adaptive "
+             "implicit scheme's steps stay set by accuracy."]
     if args.peer:
         from pipeline.bench import peer
         info = peer.run(out)

@@ -16,8 +16,6 @@ failing recording becomes a row whose ``status`` is its error.
 from __future__ import annotations
 
 import json
-import math
-import shutil
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -31,7 +29,7 @@ from pipeline.bridge.cache import cache_key, hash_file, stored_key
 from pipeline.bridge.executors import Executor, SerialExecutor, describe_error
 from pipeline.bridge.manifest import ManifestRow, read_manifest
 from pipeline.bridge.scene import BridgeSettings
-from pipeline.errors import InputError, ParameterError, PipelineError
+from pipeline.errors import InputError, PipelineError
 from pipeline.outputs import atomic_output_dir, write_json, write_text
 
 #: experiments.csv columns, in order (contracts.md)
@@ -39,8 +37,8 @@ EXPERIMENT_COLUMNS = ("id", "drop_radius_mm", "impact_velocity_m_s", "weber", "s
                       "spreading_predicted_mm", "final_state_observed", "final_state_predicted", "shape_error",
                       "status")
 #: further columns written after the contract's
-EXTRA_COLUMNS = ("series", "spreading_predicted_stderr_mm", "encapsulation_predicted", "final_state_delta_minus", "final_state_delta_plus",
-                 "prediction_robust", "numerical_error", "numerical_error_coarse", "sim_wall_time_s",
+EXTRA_COLUMNS = ("series", "spreading_predicted_stderr_mm", "spreading_prediction_sigma_mm",
+                 "encapsulation_predicted", "final_state_delta_minus", "final_state_delta_plus", "prediction_robust", "numerical_error", "numerical_error_coarse", "sim_wall_time_s",
                  "impact_position_mm", "l_ec_mm", "tau_ms", "length_over_l_ec", "area_over_l_ec2",
                  "spreading_predicted_over_l_ec", "spreading_measured_over_l_ec", "cached")
 
@@ -93,6 +91,18 @@ def _meta_dict(meta: Any) -> dict:
         return {k: v for k, v in asdict(meta).items()}
     except TypeError:
         return {k: getattr(meta, k) for k in dir(meta) if not k.startswith("_") and not callable(getattr(meta, k))}
+
+
+def _sidecar_hash(video: Path) -> str | None:
+    """Hash of the metadata sidecar beside a video (``<stem>.json``), None without one."""
+    p = video.with_suffix(".json") if video.suffix else video.parent / (video.name + ".json")
+    return hash_file(p) if p.is_file() else None
+
+
+def _track_settings() -> str:
+    """The tracker's default settings, as text (part of the track cache key)."""
+    from pipeline.track import TrackSettings
+    return repr(TrackSettings())
 
 
 def _read_track_cache(out: Path) -> dict | None:
@@ -172,6 +182,14 @@ def _fit(rows, tracked, out: Path, law: str | None, warnings: list[dict]) -> tup
     if len(df) == 0:
         raise PipelineError("no recording was tracked, so the spreading law cannot be fitted "
                             "(give one with --law FIT.json)")
+    counts = df["series"].value_counts()
+    lone = sorted(counts[counts < 2].index)
+    if lone and len(lone) < len(counts):
+        ids = df.loc[df["series"].isin(lone), "id"].tolist()
+        warnings.append({"id": "", "stage": "fit", "message": f"series {', '.join(map(str, lone))} have a single "
+                         f"tracked point ({', '.join(ids)}): left out of the fit; their Delta0 comes from the "
+                         "neighbouring radii"})
+        df = df[~df["series"].isin(lone)]
     res = fit_spreading_law(df.drop(columns=["id"]))
     with atomic_output_dir(out / "fit") as tmp:
         res.write(tmp)
@@ -250,7 +268,8 @@ def run_manifest(manifest: str | Path, out: str | Path, law: str | Path | None =
         rec_dir = out / "recordings" / row.id
         tdir = rec_dir / "track"
         try:
-            key = cache_key(stage="track", input=hash_file(row.video), meta=row.meta)
+            key = cache_key(stage="track", input=hash_file(row.video), meta=row.meta,
+                            sidecar=_sidecar_hash(row.video), track_settings=_track_settings())
         except PipelineError as exc:
             errors[row.id] = f"video: {describe_error(exc)}"
             continue
@@ -361,7 +380,8 @@ def experiments_table(rows: list[ManifestRow], tracked: dict, comparisons: dict,
         r["spreading_measured_mm"] = s.get("spreading_max_mm")
         r["final_state_observed"] = s.get("final_state")
         r["impact_position_mm"] = s.get("impact_position_mm")
-        for k in ("spreading_predicted_mm", "spreading_predicted_stderr_mm", "encapsulation_predicted",
+        for k in ("spreading_predicted_mm", "spreading_predicted_stderr_mm", "spreading_prediction_sigma_mm",
+                  "encapsulation_predicted",
                   "final_state_predicted", "shape_error",
                   "final_state_delta_minus", "final_state_delta_plus", "prediction_robust", "numerical_error",
                   "numerical_error_coarse", "sim_wall_time_s", "l_ec_mm", "tau_ms", "length_over_l_ec",
@@ -398,4 +418,5 @@ def auto_sweep(table: pd.DataFrame, comparisons: dict, settings: BridgeSettings,
     lspan = (np.linspace(lengths.min(), lengths.max(), 3) if np.ptp(lengths) > 0.05 * lmin
              else np.array([float(np.median(lengths))]))
     return {"spreading": np.linspace(lo, hi, int(n)), "length": lspan, "area": area, "gravity": grav,
-            "support": settings.support, "drag": settings.drag, "duration": dur, "segments": settings.segments}
+            "support": settings.support, "drag": float(np.median([c["scene"]["forces"]["drag"] for c in comps])),
+            "duration": dur, "segments": settings.segments}

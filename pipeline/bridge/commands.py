@@ -31,12 +31,14 @@ def _add_settings(p) -> None:
                    help="drop area from the measured radius: disk = pi R^2 (default), half-disk = pi R^2 / 2")
     p.add_argument("--segments", type=_positive_int, default=d.segments,
                    help=f"strip segments of the nominal run (default {d.segments}; coarse/fine use half/double)")
-    p.add_argument("--drag", type=float, default=d.drag, help=f"drag c l_ec^2 / sqrt(mu B) (default {d.drag})")
+    p.add_argument("--drag", type=float, default=d.drag,
+                   help="drag c l_ec^2 / sqrt(mu B) (default: the seed's 1.04 read as 1.04 (l_ec / L)^2, see "
+                        "docs/bridge.md)")
     p.add_argument("--duration", type=float, default=None,
                    help="simulated time in tau (default: the recording's time after impact, "
                         f"clipped to [{d.min_duration_tau:g}, {d.max_duration_tau:g}])")
     p.add_argument("--sigma", type=float, default=d.sensitivity_sigma,
-                   help="sensitivity runs at Delta +- SIGMA standard errors (0: none; default 1)")
+                   help="sensitivity runs at Delta +- SIGMA x its uncertainty (law stderr and scatter; 0: none; default 1)")
     p.add_argument("--no-numerics", action="store_true", help="skip the coarse and fine runs")
     p.add_argument("--sweep", type=int, default=0, metavar="N",
                    help="also simulate an N-point Delta grid at the recordings' median parameters for the phase "
@@ -128,7 +130,8 @@ def register(sub) -> None:
     p.add_argument("--area", type=float, default=1.5, help="A / l_ec^2 (default 1.5)")
     p.add_argument("--gravity", type=float, default=0.0, help="G = mu g l_ec^3 / B (default 0: no weight)")
     p.add_argument("--support", action="store_true", help="rigid support at z = 0")
-    p.add_argument("--drag", type=float, default=1.04, help="drag c l_ec^2 / sqrt(mu B) (default 1.04)")
+    p.add_argument("--drag", type=float, default=None,
+                   help="drag c l_ec^2 / sqrt(mu B) (default: 1.04 (l_ec / L)^2 at each L, see docs/bridge.md)")
     p.add_argument("--duration", type=float, default=8.4, help="simulated time in tau (default 8.4)")
     p.add_argument("--segments", type=_positive_int, default=40, help="strip segments (default 40)")
     p.add_argument("--run", default=None, metavar="RUNDIR", help="place the recordings of this pipeline run")

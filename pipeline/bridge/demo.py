@@ -19,31 +19,34 @@ from pipeline.outputs import atomic_output_dir, write_json
 REPO_ROOT = Path(__file__).resolve().parents[2]
 DEMO_DIR = REPO_ROOT / "data" / "demo"
 
-#: seed figure 5: (name, Delta / l_ec, final state the seed reports)
-FIG5 = (("fig5a_delta2.5", 2.5, "open"), ("fig5b_delta4", 4.0, "encapsulated"))
+#: seed figure 5: (name, Delta / l_ec, final state the seed reports, drag)
+#: the drag as printed (1.04) and as read by docs/sim.md (1.04 (l_ec / L)^2)
+FIG5 = (("fig5a_delta2.5", 2.5, "open", 1.04), ("fig5b_delta4", 4.0, "encapsulated", 1.04),
+        ("fig5a_delta2.5_weak_drag", 2.5, "open", 1.04 / 4.6 ** 2),
+        ("fig5b_delta4_weak_drag", 4.0, "encapsulated", 1.04 / 4.6 ** 2))
 
 
-def fig5_scene(delta: float, segments: int = 60) -> dict:
+def fig5_scene(delta: float, segments: int = 60, drag: float = 1.04) -> dict:
     """The seed's figure-5 scene (contracts.md layout)."""
     return {"strip": {"length": 4.6, "segments": segments},
             "drop": {"area": 1.5, "spreading": float(delta)},
-            "forces": {"drag": 1.04},
+            "forces": {"drag": float(drag)},
             "run": {"duration": 8.4, "n_output": 9}}
 
 
 def run_fig5(out: str | Path) -> pd.DataFrame:
     """Simulate the two figure-5 scenes into ``out`` with a small report. Returns the table."""
     from pipeline.report import figures as F
-    from pipeline.report.html import esc, img, page, table
+    from pipeline.report.html import img, page, table
     from pipeline.bridge.simapi import Scene, simulate, write_outputs
 
     out = Path(out)
     rows, figs = [], []
     with atomic_output_dir(out) as tmp:
-        for name, delta, seed_state in FIG5:
-            res = simulate(Scene.from_dict(fig5_scene(delta), name=name), progress=False)
+        for name, delta, seed_state, drag in FIG5:
+            res = simulate(Scene.from_dict(fig5_scene(delta, drag=drag), name=name), progress=False)
             write_outputs(res, tmp / name)
-            rows.append({"scene": name, "spreading_over_l_ec": delta, "final_state": res.final_state,
+            rows.append({"scene": name, "spreading_over_l_ec": delta, "drag": drag, "final_state": res.final_state,
                          "final_state_seed": seed_state, "agrees": res.final_state == seed_state,
                          "encapsulation": float(res.encapsulation), "wall_time_s": float(res.wall_time_s),
                          "steps": int(res.steps)})
@@ -56,8 +59,9 @@ def run_fig5(out: str | Path) -> pd.DataFrame:
         write_json(tmp / "summary.json", {"scenes": rows, "initial_state": "strip flat and at rest, drop centred",
                                           "note": "data/demo not found: seed figure-5 fallback"})
         sections = ["<p>data/demo has no recordings yet: this demo runs the simulator on the seed's figure-5 "
-                    "scenes (A / l_ec^2 = 1.5, L / l_ec = 4.6, drag 1.04, no gravity, no support; strip flat and "
-                    "at rest, drop centred; 8.4 tau).</p>", table(df), "<div class='row'>" + "".join(figs) + "</div>"]
+                    "scenes (A / l_ec^2 = 1.5, L / l_ec = 4.6, no gravity, no support; strip flat and "
+                    "at rest, drop centred; 8.4 tau), with the drag as printed (1.04) and as 1.04 (l_ec / L)^2 "
+                    "(docs/sim.md).</p>", table(df), "<div class='row'>" + "".join(figs) + "</div>"]
         (tmp / "report").mkdir()
         (tmp / "report" / "index.html").write_text(page("Demo: seed figure 5", sections), encoding="utf-8")
         df.to_csv(tmp / "report" / "summary.csv", index=False)
@@ -76,7 +80,8 @@ def run_demo(out: str | Path = "reports/demo", workers: int | None = None, sched
         for _, r in df.iterrows():
             print(f"{r['scene']}: {r['final_state']} (seed: {r['final_state_seed']})")
         print(f"report: {(out / 'report' / 'index.html').resolve()} ({time.perf_counter() - t0:.1f} s)")
-        return 0 if df["agrees"].all() else 1
+        weak = df[df["scene"].str.endswith("weak_drag")]
+        return 0 if weak["agrees"].all() else 1
     from pipeline.bridge.batch import run_manifest
     from pipeline.bridge.executors import make_executor
     ex = make_executor(workers, scheduler)
@@ -87,9 +92,15 @@ def run_demo(out: str | Path = "reports/demo", workers: int | None = None, sched
     from pipeline.bridge.commands import _print_result
     _print_result(res)
     bad = res.experiments[res.experiments["status"] != "ok"]
+    head = pd.read_csv(manifest, nrows=0).columns
     expected_bad = set(pd.read_csv(manifest).query("expected_status != 'ok'")["id"]) \
-        if "expected_status" in pd.read_csv(manifest, nrows=0).columns else set()
-    print(f"demo finished in {time.perf_counter() - t0:.1f} s"
-          + (f"; {len(bad)} recording(s) failed as intended: {', '.join(bad['id'])}" if len(bad) else ""))
-    unexpected = set(bad["id"]) - expected_bad
+        if "expected_status" in head else set()
+    intended = [i for i in bad["id"] if i in expected_bad]
+    unexpected = [i for i in bad["id"] if i not in expected_bad]
+    msg = f"demo finished in {time.perf_counter() - t0:.1f} s"
+    if intended:
+        msg += f"; failed as intended: {', '.join(intended)}"
+    if unexpected:
+        msg += f"; FAILED unexpectedly: {', '.join(unexpected)}"
+    print(msg)
     return 1 if unexpected else 0

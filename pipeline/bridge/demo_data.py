@@ -15,7 +15,6 @@ truth.json (the true law and parameters) beside the recordings.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -46,9 +45,12 @@ class DemoStrip:
     fps: float = 6000.0
     mm_per_px: float = 0.03
     width_px: int = 416
-    height_px: int = 224
+    height_px: int = 320
     frames_before_impact: float = 9.4
     duration_tau: float = 7.0
+    spreading_rise_s: float = 0.5e-3
+    spreading_relax: float = 0.04
+    spreading_relax_s: float = 1.0e-3
 
     def meta(self) -> dict:
         keys = ("fps", "mm_per_px", "strip_length_mm", "strip_thickness_mm", "strip_width_mm", "youngs_modulus_pa",
@@ -64,14 +66,15 @@ TRUE_DELTA0_MM = {1.0: 1.6, 1.3: 2.0, 1.6: 2.5}
 #: (id, radius mm, speed m/s, impact position offset from the middle, mm)
 RECORDINGS = (
     ("r10_slow", 1.0, 0.45, 0.0),
-    ("r10_mid", 1.0, 0.9, 0.6),
-    ("r10_fast", 1.0, 1.4, -0.4),
+    ("r10_mid", 1.0, 1.0, 0.6),
+    ("r10_fast", 1.0, 1.6, -0.4),
     ("r13_slow", 1.3, 0.4, -0.5),
-    ("r13_mid", 1.3, 0.85, 0.0),
-    ("r13_fast", 1.3, 1.3, 0.8),
+    ("r13_mid", 1.3, 0.9, 0.4),
+    ("r13_fast", 1.3, 1.3, 0.0),
     ("r16_slow", 1.6, 0.35, 0.3),
-    ("r16_mid", 1.6, 0.75, -0.7),
-    ("r16_fast", 1.6, 1.15, 0.0),
+    ("r16_mid", 1.6, 0.8, -0.5),
+    ("r16_fast", 1.6, 1.45, 0.0),
+    ("r16_faster", 1.6, 1.6, 0.0),
 )
 BAD_ID = "bad_truncated"
 
@@ -102,8 +105,14 @@ def _one(job: dict) -> dict:
     s_mm = np.asarray(res.s) * lec
     xz = np.asarray(res.x) * lec
     c = scene["drop"]["center"] * lec
-    n = len(times)
-    cl, cr = np.full(n, c - delta / 2), np.full(n, c + delta / 2)
+    # the rendered wet zone grows from the impact point over spreading_rise_s and then recedes by
+    # spreading_relax (as a real drop spreads and relaxes, so that Delta is a maximum); the simulation
+    # starts from the full wet zone (the rise is short against tau) and keeps it pinned
+    tp = np.clip((times - t_imp) / strip.spreading_rise_s, 0.0, 1.0)
+    late = np.clip(times - t_imp - strip.spreading_rise_s, 0.0, None)
+    relax = 1.0 - strip.spreading_relax * (1.0 - np.exp(-late / strip.spreading_relax_s))
+    d_t = np.maximum(delta * np.sqrt(np.sin(0.5 * np.pi * tp)) * relax, 0.02)
+    cl, cr = c - d_t / 2, c + d_t / 2
     n_frames = int(math.floor(times[-1] * strip.fps + 1e-9)) + 1
     scen = Scenario.from_centerlines(times, s_mm, xz, cl, cr, final_state=res.final_state, drop_radius_mm=R,
                                      impact_velocity_m_s=U, fps=strip.fps, impact_time_s=t_imp, n_frames=n_frames,

@@ -32,8 +32,11 @@ class BridgeSettings:
     segments : int
         Strip segments of the nominal run; the coarse and fine runs use
         ``segments // 2`` and ``2 * segments``.
-    drag : float
-        Viscous drag c l_ec^2 / sqrt(mu B) (seed figure 5: 1.04).
+    drag : float or None
+        Viscous drag c l_ec^2 / sqrt(mu B); None (default): the seed's figure-5
+        value read as 1.04 (l_ec / L)^2, i.e. c L^2 / sqrt(mu B) = 1.04 (the
+        reading under which the simulator reproduces the seed's selection,
+        docs/sim.md "Known limits").
     duration_tau : float or None
         Simulated time [tau]; None: the recording's time after impact, clipped
         to [min_duration_tau, max_duration_tau].
@@ -44,7 +47,7 @@ class BridgeSettings:
     n_output : int
         Stored output times of each run.
     sensitivity_sigma : float
-        Sensitivity runs at Delta +- sensitivity_sigma * stderr(Delta); 0 disables them.
+        Sensitivity runs at Delta +- sensitivity_sigma * sigma(Delta) (law stderr and scatter); 0: none.
     numerics : bool
         Run a coarse and a fine simulation to estimate the numerical error.
     gravity : bool
@@ -55,7 +58,7 @@ class BridgeSettings:
 
     area_rule: str = "disk"
     segments: int = 40
-    drag: float = 1.04
+    drag: float | None = None
     duration_tau: float | None = None
     min_duration_tau: float = 2.0
     max_duration_tau: float = 12.0
@@ -71,7 +74,7 @@ class BridgeSettings:
             raise ParameterError(f"area_rule must be one of {', '.join(AREA_RULES)}, got {self.area_rule!r}")
         if not (isinstance(self.segments, int) and self.segments >= 8):
             raise ParameterError(f"segments must be an integer >= 8, got {self.segments!r}")
-        if not (math.isfinite(self.drag) and self.drag >= 0):
+        if self.drag is not None and not (math.isfinite(self.drag) and self.drag >= 0):
             raise ParameterError(f"drag must be >= 0, got {self.drag}")
         if self.duration_tau is not None and not (math.isfinite(self.duration_tau) and self.duration_tau > 0):
             raise ParameterError(f"duration_tau must be > 0, got {self.duration_tau}")
@@ -87,6 +90,15 @@ class BridgeSettings:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+#: the seed's figure-5 drag coefficient
+SEED_DRAG = 1.04
+
+
+def seed_drag(length_ec: float) -> float:
+    """The seed's drag read as 1.04 (l_ec / L)^2 (c L^2 / sqrt(mu B) = 1.04), for L / l_ec = ``length_ec``."""
+    return SEED_DRAG / length_ec ** 2
 
 
 def drop_area_mm2(radius_mm: float, rule: str = "disk") -> float:
@@ -148,7 +160,7 @@ def scene_dict(model: StripModel, radius_mm: float, spreading_mm: float, center_
                         f"moved to {clipped * lec:.3g} mm")
         center = clipped
     area = drop_area_mm2(radius_mm, settings.area_rule) / lec ** 2
-    forces: dict = {"drag": settings.drag}
+    forces: dict = {"drag": seed_drag(length) if settings.drag is None else settings.drag}
     if settings.gravity and model.gravity_m_s2 > 0:
         forces["gravity"] = model.gravity_number
     if settings.support:

@@ -3,14 +3,13 @@
 Runs, all with the same scene except as noted (docs/bridge.md):
 
 * ``nominal``: Delta predicted from the measured U, ``segments``;
-* ``minus`` / ``plus``: Delta -+ sigma * stderr(Delta) (sensitivity);
+* ``minus`` / ``plus``: Delta -+ k sigma(Delta), sigma = sqrt(stderr^2 + scatter^2) (sensitivity);
 * ``coarse`` / ``fine``: ``segments // 2`` and ``2 * segments`` (numerical error).
 """
 
 from __future__ import annotations
 
 import math
-import time
 import warnings as pywarnings
 from pathlib import Path
 from typing import Any
@@ -51,17 +50,21 @@ def run_scene(scene: dict, source: str):
 
 
 def predicted_delta(fit_path: str, radius_mm: float, velocity_m_s: float, series: str | None,
-                    model: StripModel) -> tuple[float, float, list[str]]:
-    """Delta [mm] and its standard error [mm] from the fitted law, with the law's warnings."""
+                    model: StripModel) -> tuple[float, float, float, list[str]]:
+    """Delta [mm], its standard error [mm], the law's residual scatter [mm] and the law's warnings."""
     from pipeline.fit import load_fit
     law = load_fit(fit_path)
-    names = set((law.to_dict().get("delta0_mm") or {}).keys())
+    d = law.to_dict()
+    names = set((d.get("delta0_mm") or {}).keys())
     kw: dict[str, Any] = {"liquid_density_kg_m3": model.liquid_density_kg_m3,
                           "surface_tension_n_m": model.surface_tension_n_m}
     if series is not None and series in names:
         kw["series"] = series
     delta, err, warns = law.predict_spreading(radius_mm, velocity_m_s, **kw)
-    return float(delta), float(err) if err is not None and math.isfinite(err) else float("nan"), list(warns or [])
+    err = float(err) if err is not None and math.isfinite(err) else float("nan")
+    scatter = d.get("residual_rms_mm")
+    scatter = float(scatter) if isinstance(scatter, (int, float)) and math.isfinite(scatter) else 0.0
+    return float(delta), err, scatter, list(warns or [])
 
 
 def _final_mm(res, lec_mm: float) -> np.ndarray:
@@ -103,7 +106,10 @@ def compare_recording(job: dict) -> dict:
 
     with pywarnings.catch_warnings(record=True) as caught:
         pywarnings.simplefilter("always")
-        delta, err, law_warn = predicted_delta(job["fit_path"], radius, speed, job.get("series"), model)
+        delta, err_law, scatter, law_warn = predicted_delta(job["fit_path"], radius, speed, job.get("series"),
+                                                            model)
+        # uncertainty of one new drop's Delta: the law's standard error and the scatter about the law
+        err = math.sqrt(err_law ** 2 + scatter ** 2) if math.isfinite(err_law) else float("nan")
         warn += [{"stage": "fit", "message": w} for w in law_warn]
         t_last = float(frames["time_s"].max())
         if settings.duration_tau is not None:
@@ -240,7 +246,9 @@ def compare_recording(job: dict) -> dict:
         "impact_position_mm": center,
         "spreading_measured_mm": measured,
         "spreading_predicted_mm": delta,
-        "spreading_predicted_stderr_mm": err,
+        "spreading_predicted_stderr_mm": err_law,
+        "spreading_prediction_sigma_mm": err,
+        "spreading_law_scatter_mm": scatter,
         "final_state_observed": s.get("final_state"),
         "final_state_predicted": nominal.final_state,
         "encapsulation_predicted": float(nominal.encapsulation),

@@ -17,6 +17,7 @@ import pandas as pd
 
 from pipeline.bridge.cache import cache_key
 from pipeline.bridge.executors import Executor, SerialExecutor
+from pipeline.bridge.scene import seed_drag
 from pipeline.errors import ParameterError
 from pipeline.outputs import atomic_output_dir, write_json
 
@@ -45,7 +46,7 @@ def _point_job(job: dict) -> dict:
 
 
 def run_sweep(out: str | Path, spreading: np.ndarray | str = "1.5:5:8", length: np.ndarray | str = "4.6",
-              area: float = 1.5, gravity: float = 0.0, support: bool = False, drag: float = 1.04,
+              area: float = 1.5, gravity: float = 0.0, support: bool = False, drag: float | None = None,
               duration: float = 8.4, segments: int = 40, executor: Executor | None = None,
               experiments: pd.DataFrame | None = None, quiet: bool = False) -> pd.DataFrame:
     """Simulate every (Delta / l_ec, L / l_ec) of the grid; write DIR/sweep.csv, sweep.json, phase_diagram.png.
@@ -56,8 +57,10 @@ def run_sweep(out: str | Path, spreading: np.ndarray | str = "1.5:5:8", length: 
         Output folder.
     spreading, length : ndarray or "LO:HI:N"
         Grid axes Delta / l_ec and L / l_ec.
-    area, gravity, drag, duration : float
-        A / l_ec^2, G, drag coefficient, simulated time [tau].
+    area, gravity, duration : float
+        A / l_ec^2, G, simulated time [tau].
+    drag : float or None
+        Drag coefficient; None: the seed's, read as 1.04 (l_ec / L)^2 at each L.
     support : bool
         Rigid support at z = 0.
     segments : int
@@ -86,7 +89,7 @@ def run_sweep(out: str | Path, spreading: np.ndarray | str = "1.5:5:8", length: 
                 points.append({"spreading": d, "length": L, "final_state": None, "encapsulation": None,
                                "wall_time_s": None, "status": "wet zone not shorter than the strip"})
                 continue
-            forces: dict = {"drag": drag}
+            forces: dict = {"drag": seed_drag(float(L)) if drag is None else float(drag)}
             if gravity > 0:
                 forces["gravity"] = gravity
             if support:
@@ -121,7 +124,8 @@ def run_sweep(out: str | Path, spreading: np.ndarray | str = "1.5:5:8", length: 
         step(j["name"], "ok" if res.ok else "failed")
     df = pd.DataFrame(points, columns=["spreading", "length", "final_state", "encapsulation", "wall_time_s", "status"])
     from pipeline.sim import ENCAPSULATION_THRESHOLD
-    info = {"encapsulation_threshold": ENCAPSULATION_THRESHOLD, "area": area, "gravity": gravity, "support": support, "drag": drag, "duration": duration,
+    info = {"encapsulation_threshold": ENCAPSULATION_THRESHOLD, "area": area, "gravity": gravity, "support": support,
+            "drag": drag if drag is not None else "1.04 (l_ec / L)^2", "duration": duration,
             "segments": segments, "n_points": len(df), "n_failed": int((df["status"] != "ok").sum())}
     from pipeline.report.figures import phase_diagram
     ex = experiments if experiments is not None else pd.DataFrame(columns=["id", "final_state_observed"])

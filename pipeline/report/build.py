@@ -114,7 +114,10 @@ def _frames_for_montage(video: str, summary: dict, frames: pd.DataFrame):
         imp = summary.get("impact_frame")
         before = max(0, int(math.floor(float(imp))) - 2) if imp is not None else 0
         sp = pd.to_numeric(frames.get("spreading_mm"), errors="coerce")
-        kmax = int(frames.loc[sp.idxmax(), "frame"]) if sp.notna().any() else n // 2
+        if summary.get("spreading_max_frame") is not None:
+            kmax = int(summary["spreading_max_frame"])
+        else:
+            kmax = int(frames.loc[sp.idxmax(), "frame"]) if sp.notna().any() else n // 2
         picks = [("before impact", before), ("maximal spreading", kmax), ("final", n - 1)]
         images = [(f"{t} (frame {k})", np.asarray(rec.get_frame(k))) for t, k in picks]
     return images
@@ -141,7 +144,8 @@ def _card(P: _Page, rid: str, run_dir: Path, row: pd.Series, comp: dict | None) 
     facts = [("R (mm)", row.get("drop_radius_mm")), ("U (m/s)", row.get("impact_velocity_m_s")),
              ("We", row.get("weber")), ("Delta measured (mm)", row.get("spreading_measured_mm")),
              ("Delta predicted (mm)", row.get("spreading_predicted_mm")),
-             ("+- (mm)", row.get("spreading_predicted_stderr_mm")),
+             ("stderr (mm)", row.get("spreading_predicted_stderr_mm")),
+             ("sigma with scatter (mm)", row.get("spreading_prediction_sigma_mm")),
              ("final observed", row.get("final_state_observed")),
              ("final predicted", row.get("final_state_predicted")),
              ("robust within Delta +- sigma", row.get("prediction_robust")),
@@ -211,7 +215,7 @@ def _card(P: _Page, rid: str, run_dir: Path, row: pd.Series, comp: dict | None) 
         d = pd.to_numeric(frames["spreading_mm"], errors="coerce").to_numpy(float)
         imp = summary.get("impact_time_s")
         figs.append(P.figure(f"{rid}: Delta(t)", lambda: F.delta_time(
-            t_ms, d, _num(row.get("spreading_predicted_mm")), _num(row.get("spreading_predicted_stderr_mm")),
+            t_ms, d, _num(row.get("spreading_predicted_mm")), _num(row.get("spreading_prediction_sigma_mm")),
             float(imp) * 1e3 if imp is not None else None), rid))
     parts.append('<div class="row">' + "".join(figs) + "</div>")
     if comp and comp.get("warnings"):

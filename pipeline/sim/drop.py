@@ -391,7 +391,6 @@ def drop_geometry(X, S1: float, S2: float, A: float, ds: float | None = None) ->
         center = 0.5 * (x1 + x2) - n * r * math.cos(0.5 * phi) if math.isfinite(r) else np.full(2, np.nan)
     else:
         th1 = th2 = math.nan
-        center = x1 + np.array([0.0, 0.0])
         # the cap is a full circle through x1; its centre lies along the normal of the strip
         q1 = np.array([-t1[1], t1[0]])
         center = x1 + q1 * abs(r)

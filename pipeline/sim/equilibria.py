@@ -410,10 +410,16 @@ def continue_branch(model: StripDropEnergy, u0: np.ndarray, delta0: float, direc
             if abs(edge - y[-1]) < 1e-9:
                 break
             w = (edge - y[-1]) / (yc[-1] - y[-1])
-            ue, ok = newton(model, y[:-1] + w * (yc[:-1] - y[:-1]), edge)
-            if ok:
+            guess = y[:-1] + w * (yc[:-1] - y[:-1])
+            ue, ok = newton(model, guess, edge)
+            # keep the landing only if it stayed on this branch (close to the interpolated shape)
+            if ok and math.sqrt(float(np.sum((ue - guess) ** 2)) * model.ds) < 0.5 * h:
                 pts.append(_point(model, ue, edge))
-            break
+                break
+            h *= 0.5                                # approach the end of the range in smaller steps
+            if h < hmin:
+                break
+            continue
         # new tangent from the bordered system
         J[-1] = tau * wts
         rhs = np.zeros(yc.size)
@@ -454,6 +460,9 @@ def on_branch(branches: list[list[Point]], p: Point, tol: float, ds: float) -> b
     """
     for br in branches:
         d = np.array([q.delta for q in br])
+        for q in br:                                # near a computed point (ends of a branch included)
+            if math.sqrt(float(np.sum((q.u - p.u) ** 2)) * ds + (q.delta - p.delta) ** 2) < tol:
+                return True
         for k in range(len(br) - 1):
             a, b = d[k], d[k + 1]
             if min(a, b) - 1e-9 <= p.delta <= max(a, b) + 1e-9:
@@ -491,7 +500,7 @@ def compute_branches(settings: BranchSettings, seeds: list[tuple[float, np.ndarr
     lo, hi = settings.spreading
     hi = min(hi, settings.length)
     branches: list[list[Point]] = []
-    tol = 0.05
+    tol = max(0.05, 1.5 * settings.step)            # about the spacing of the points on a branch
 
     def add_from(u, delta, label):
         u, ok = newton(model, u, delta, minimize=True, max_iter=80)

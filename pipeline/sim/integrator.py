@@ -181,7 +181,7 @@ def constraint_error(q, ds):
 
 @njit(cache=True)
 def newton(q0, v0, guess, lam0, h, m, ds, B, clamp_left, clamp_right, drag, gravity, fixed, target,
-           has_cap, S1, S2, A, max_iter, ab, R, capgrad):
+           has_cap, S1, S2, A, max_iter, ab, R, capgrad, xtol):
     """Newton iterations of one step, all in compiled code.
 
     Returns (q1, lam, iterations, status): status 0 converged, 1 not converged,
@@ -215,7 +215,7 @@ def newton(q0, v0, guess, lam0, h, m, ds, B, clamp_left, clamp_right, drag, grav
                 if abs(v) > dq:
                     dq = abs(v)
             lam[k] += d[3 * k + 2]
-        if dq <= 1e-13 * scale and constraint_error(q1, ds) < 1e-12:
+        if dq <= xtol * scale and constraint_error(q1, ds) < 1e-12:
             return q1, lam, it + 1, 0
     if constraint_error(q1, ds) < 1e-10 and dq <= 1e-9 * scale:
         return q1, lam, max_iter, 0
@@ -241,9 +241,14 @@ class Stepper:
         Drag per unit mass and gravity (0 when absent).
     capillary : object or None
         Has ``add_gradient(q, G)`` adding the capillary energy gradient.
+    max_newton : int
+        Newton iterations before the step is declared failed.
+    xtol : float
+        Newton stops when the largest position update is below ``xtol * max(1, |q|)``
+        and the segment lengths hold to 1e-12.
     """
 
-    def __init__(self, m, ds, B, clamp_left, clamp_right, drag, gravity, capillary, max_newton=12):
+    def __init__(self, m, ds, B, clamp_left, clamp_right, drag, gravity, capillary, max_newton=12, xtol=1e-13):
         self.m = m
         self.ds = float(ds)
         self.B = float(B)
@@ -253,6 +258,7 @@ class Stepper:
         self.gravity = float(gravity)
         self.capillary = capillary
         self.max_newton = max_newton
+        self.xtol = float(xtol)
         n = m.shape[0]
         self.n = n
         self.ab = np.zeros((2 * U + 1, 3 * n))
@@ -269,7 +275,7 @@ class Stepper:
                                       self.drag, self.gravity, fixed, target, cap is not None,
                                       cap.S1 if cap is not None else 0.0, cap.S2 if cap is not None else 0.0,
                                       cap.A if cap is not None else 0.0, self.max_newton, self.ab, self.R,
-                                      self.capgrad)
+                                      self.capgrad, self.xtol)
         self.newton_iterations += its
         if status == 2:
             raise StepFailed("non-finite Newton update or singular matrix")

@@ -149,7 +149,7 @@ class _Run:
             self.base_fixed[-1] = True
         self.stepper = Stepper(self.m, self.ds, 1.0, self.clamp_left, self.clamp_right,
                                self.drag.c if self.drag else 0.0, self.weight.G if self.weight else 0.0,
-                               self.cap, max_newton=12)
+                               self.cap, max_newton=12, xtol=max(1e-13, 1e-3 * scene.run.tolerance))
 
     def energy(self, q, v) -> float:
         E = 0.5 * float(np.dot(self.m, (v * v).sum(axis=1)))
@@ -160,6 +160,32 @@ class _Run:
 
     def conservative(self) -> bool:
         return self.drag is None and self.support is None
+
+
+def _no_energy_gain(R, q, v, E_before):
+    """Remove from the internal kinetic energy whatever the self-contact correction added.
+
+    The pair impulses are inelastic, but pushing a pair back apart can raise the
+    bending/capillary energy a little; the velocities relative to the centre of mass
+    are scaled down by the excess (linear momentum unchanged).
+    """
+    E_after = R.energy(q, v)
+    excess = E_after - E_before
+    if excess <= 0.0:
+        return v
+    m = R.m
+    if R.base_fixed.any() or R.support is not None:
+        vcm = np.zeros(2)           # held nodes: no free translation to keep
+    else:
+        vcm = (m[:, None] * v).sum(axis=0) / m.sum()
+    w = v - vcm
+    k_int = 0.5 * float(np.dot(m, (w * w).sum(axis=1)))
+    if k_int <= 0.0:
+        return v
+    f = math.sqrt(max(0.0, k_int - excess) / k_int)
+    out = vcm + f * w
+    out[R.base_fixed] = 0.0
+    return out
 
 
 def _drop_fits(g, ds) -> bool:
@@ -257,8 +283,13 @@ def simulate(scene: Scene, progress: bool = False) -> SimResult:
     max_cerr = constraint_error(q, ds)
     delta_self = 0.5 * ds
     max_pairs = 4 * n
+    crossed_before = bool(ct.strip_crosses_itself(q)) if n > 4 else False
+    E_cur = E0
+    E_scale = max(1.0, abs(E0))
     E_limit = abs(E0) + 10.0 * (abs(E0) + 1.0)
-    bar = progress_bar(total=T, desc=f"simulate {scene.name}", unit="tau") if progress else None
+    bar = progress_bar(total=T, desc=f"simulate {scene.name}", unit="tau",
+                       bar_format="{l_bar}{bar}| t = {n:.3g}/{total:.3g} tau [{elapsed}<{remaining}]"
+                       ) if progress else None
     try:
         while completed and t < T * (1 - 1e-14):
             if steps >= run.max_steps:
@@ -266,7 +297,8 @@ def simulate(scene: Scene, progress: bool = False) -> SimResult:
             # land exactly on the next output time
             nxt = times[k_out] if k_out < len(times) else T
             h = min(h, T - t)
-            if t + h > nxt - 1e-12 * T and nxt > t:
+            h_wanted = h
+            if nxt > t and t + 1.1 * h >= nxt:
                 h = nxt - t
             if q_prev is not None:
                 acoef = (q_prev - q + v * h_prev) / (h_prev * h_prev)
@@ -316,20 +348,45 @@ def simulate(scene: Scene, progress: bool = False) -> SimResult:
                 if h < h_min:
                     _fail(scene, t, "the step size fell below the smallest allowed step")
                 continue
-            # accept
+            # a step that makes the strip pass through itself is retried smaller, so that
+            # self-contact is met before a crossing
+            if (run.self_contact and n > 4 and h > 1e-6 * T and ct.strip_crosses_itself(q1)
+                    and not crossed_before):
+                rejected += 1
+                h *= 0.3
+                continue
+            # a step that brings a node deep into self-contact is retried smaller, so that the
+            # contact is met at a shallow penetration
+            pairs = np.zeros((0, 6))
+            if run.self_contact and n > 4:
+                pairs = ct.find_pairs(q1, delta_self, max_pairs)
+                if pairs.shape[0] > 0 and pairs[:, 3].min() < 0.5 * delta_self and h > 1e-6 * T:
+                    rejected += 1
+                    h *= 0.5
+                    continue
             v1 = 2.0 * (q1 - q) / h - v
             fixed = R.base_fixed.copy()
             fixed[:, 1] |= cz
             v1[fixed] = 0.0
             v1 = R.stepper.project_velocity(q1, v1, fixed)
+            # no force of the model does positive work: a step that gains more energy than the
+            # tolerance allows is inaccurate and is retried smaller
+            E_trial = R.energy(q1, v1)
+            if E_trial > E_cur + tol * E_scale and h > 1e-6 * T:
+                rejected += 1
+                h *= 0.5
+                continue
+            # accept
             if R.support is not None:
                 q1[cz, 1] = 0.0
             # self-contact
             if run.self_contact and n > 4:
-                pairs = ct.find_pairs(q1, delta_self, max_pairs)
+                if pairs.shape[0] > 0:
+                    pairs = ct.find_pairs(q1, delta_self, max_pairs)
                 if pairs.shape[0] > 0:
                     event("self_contact", f"self-contact at t = {t + h:.4g}: node s = "
                                           f"{pairs[0, 0] * ds:.3g} touches s = {(pairs[0, 1] + pairs[0, 2]) * ds:.3g}")
+                    E_before = R.energy(q1, v1)
                     for _ in range(3):
                         ct.apply_pairs(q1, v1, R.m, pairs, delta_self, fixed)
                         try:
@@ -340,8 +397,10 @@ def simulate(scene: Scene, progress: bool = False) -> SimResult:
                         pairs = ct.find_pairs(q1, delta_self * 0.999, max_pairs)
                         if pairs.shape[0] == 0:
                             break
+                    v1 = _no_energy_gain(R, q1, v1, E_before)
                 q_prev_ok = True
-                if ct.strip_crosses_itself(q1):
+                crossed_before = bool(ct.strip_crosses_itself(q1))
+                if crossed_before:
                     event("self_crossing", f"the strip passed through itself at t = {t + h:.4g}")
             else:
                 q_prev_ok = True
@@ -355,6 +414,7 @@ def simulate(scene: Scene, progress: bool = False) -> SimResult:
             if not math.isfinite(E) or E > E_limit:
                 _fail(scene, t + h, f"the energy blew up (from {E0:.4g} to {E:.4g})")
             Emax_dev = max(Emax_dev, abs(E - E0))
+            E_cur = E
             Ekin_max = max(Ekin_max, 0.5 * float(np.dot(R.m, (v1 * v1).sum(axis=1))))
             # drop events
             if R.cap is not None:
@@ -380,7 +440,10 @@ def simulate(scene: Scene, progress: bool = False) -> SimResult:
             record(t, q, v)
             if not completed:
                 break
-            h *= min(2.0, max(0.2, fac))
+            h_next = h * min(2.0, max(0.2, fac))
+            if fac >= 1.0 and h < h_wanted:
+                h_next = max(h_next, h_wanted)
+            h = h_next
     finally:
         if bar is not None:
             bar.close()

@@ -119,7 +119,7 @@ def outline_rays(feature: np.ndarray, seed: tuple[float, float], radius: float, 
     seed : (x, y)
         A point inside the drop, px.
     radius : float
-        Drop size, px (the rays reach 2.3 radius).
+        Drop size, px (the rays run from 0.3 to 1.9 radius + 3 px).
     level : float
         Iso-level (half the drop's level).
     band : ndarray, shape (H, W), uint8
@@ -131,7 +131,7 @@ def outline_rays(feature: np.ndarray, seed: tuple[float, float], radius: float, 
     """
     h, w = feature.shape
     ang = np.linspace(0, 2 * np.pi, n_rays, endpoint=False)
-    radii = np.arange(0.1 * radius, 2.3 * radius + 3, step)
+    radii = np.arange(0.3 * radius, 1.9 * radius + 3, step)
     px = seed[0] + np.cos(ang)[:, None] * radii[None, :]
     py = seed[1] + np.sin(ang)[:, None] * radii[None, :]
     prof = sample(feature, px, py, fill=0.0)

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from numba import njit
 from skimage.filters import threshold_otsu
 
 from pipeline.track.image import sample
@@ -64,7 +65,11 @@ def fit_circle_algebraic(x: np.ndarray, y: np.ndarray) -> tuple[float, float, fl
     u, v = x - mx, y - my
     a = np.column_stack([u, v, np.ones_like(u)])
     b = u * u + v * v
-    sol, *_ = np.linalg.lstsq(a, b, rcond=None)
+    ata = a.T @ a
+    if abs(np.linalg.det(ata)) < 1e-12:
+        sol, *_ = np.linalg.lstsq(a, b, rcond=None)
+    else:
+        sol = np.linalg.solve(ata, a.T @ b)
     xc, yc = sol[0] / 2, sol[1] / 2
     r = np.sqrt(max(sol[2] + xc * xc + yc * yc, 1e-12))
     return float(xc + mx), float(yc + my), float(r)
@@ -80,18 +85,47 @@ def fit_circle_geometric(x: np.ndarray, y: np.ndarray, start: tuple[float, float
     start : (xc, yc, r)
         Initial guess, e.g. from :func:`fit_circle_algebraic`.
     """
-    xc, yc, r = start
-    for _ in range(iterations):
-        dx, dy = x - xc, y - yc
-        d = np.hypot(dx, dy)
-        d = np.where(d < 1e-9, 1e-9, d)
-        res = d - r
-        jac = np.column_stack([-dx / d, -dy / d, -np.ones_like(d)])
-        step, *_ = np.linalg.lstsq(jac, -res, rcond=None)
-        xc, yc, r = xc + step[0], yc + step[1], r + step[2]
-        if np.max(np.abs(step)) < 1e-6:
-            break
+    xc, yc, r = _gauss_newton_circle(np.ascontiguousarray(x, dtype=np.float64),
+                                     np.ascontiguousarray(y, dtype=np.float64),
+                                     float(start[0]), float(start[1]), float(start[2]), int(iterations))
     return float(xc), float(yc), float(abs(r))
+
+
+@njit(cache=True)
+def _gauss_newton_circle(x, y, xc, yc, r, iterations):
+    n = x.size
+    for _ in range(iterations):
+        a = np.zeros((3, 3))
+        b = np.zeros(3)
+        for i in range(n):
+            dx = x[i] - xc
+            dy = y[i] - yc
+            d = np.sqrt(dx * dx + dy * dy)
+            if d < 1e-9:
+                d = 1e-9
+            res = d - r
+            j0, j1, j2 = -dx / d, -dy / d, -1.0
+            a[0, 0] += j0 * j0
+            a[0, 1] += j0 * j1
+            a[0, 2] += j0 * j2
+            a[1, 1] += j1 * j1
+            a[1, 2] += j1 * j2
+            a[2, 2] += j2 * j2
+            b[0] -= j0 * res
+            b[1] -= j1 * res
+            b[2] -= j2 * res
+        a[1, 0] = a[0, 1]
+        a[2, 0] = a[0, 2]
+        a[2, 1] = a[1, 2]
+        if abs(np.linalg.det(a)) < 1e-12:
+            break
+        step = np.linalg.solve(a, b)
+        xc += step[0]
+        yc += step[1]
+        r += step[2]
+        if max(abs(step[0]), abs(step[1]), abs(step[2])) < 1e-7:
+            break
+    return xc, yc, r
 
 
 def fit_circle_robust(x: np.ndarray, y: np.ndarray, outlier_sigma: float = 3.0,

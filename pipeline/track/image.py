@@ -55,34 +55,51 @@ def detect_polarity(frame: np.ndarray, full_scale: float) -> bool:
     return (hi - med) > (med - lo)
 
 
-def estimate_background(img: np.ndarray, feature_px: float) -> np.ndarray:
+def estimate_background(img: np.ndarray, feature_px: float | None = None, degree: int = 3) -> np.ndarray:
     """Smooth background of an image whose features are dark.
 
-    A grey closing (max then min filter) on a downsampled copy removes dark
-    features narrower than ``feature_px``; the result is blurred and brought
-    back to full size.
+    A polynomial surface of the given degree in (x, y) is fitted to a
+    downsampled copy by iteratively reweighted least squares: pixels darker
+    than the surface by more than 2.5 robust standard deviations (the drop,
+    the strip, the support, dust) are left out, until the set settles.  Slow
+    illumination changes (vignetting, gradients) are kept; features are not.
 
     Parameters
     ----------
     img : ndarray, shape (H, W), float32 in [0, 1]
-    feature_px : float
-        Size of the largest dark feature to remove (the drop's diameter).
+    feature_px : float, optional
+        Unused by this estimator (kept for interface stability).
+    degree : int
+        Degree of the surface.
 
     Returns
     -------
     ndarray, shape (H, W), float32, strictly positive
     """
     h, w = img.shape
-    k = 4
-    small = cv2.resize(img, (max(1, w // k), max(1, h // k)), interpolation=cv2.INTER_AREA)
-    size = int(np.ceil(feature_px / k)) * 2 + 3
-    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (size, size))
-    closed = cv2.dilate(small, kernel)
-    closed = cv2.erode(closed, kernel)
-    # the closing can overshoot next to bright spots: cap it by a high percentile
-    closed = cv2.GaussianBlur(closed, (0, 0), sigmaX=max(1.0, size / 4))
-    big = cv2.resize(closed, (w, h), interpolation=cv2.INTER_LINEAR)
-    floor = max(1e-3, float(np.percentile(img, 99)) * 0.05)
+    k = 8
+    sw, sh = max(4, w // k), max(4, h // k)
+    small = cv2.resize(img, (sw, sh), interpolation=cv2.INTER_AREA).astype(np.float64)
+    yy, xx = np.mgrid[0:sh, 0:sw]
+    u = (xx.ravel() + 0.5) / sw * 2 - 1
+    v = (yy.ravel() + 0.5) / sh * 2 - 1
+    terms = [u ** i * v ** j for i in range(degree + 1) for j in range(degree + 1 - i)]
+    a = np.column_stack(terms)
+    z = small.ravel()
+    keep = z >= np.median(z)
+    coef = None
+    for _ in range(8):
+        coef, *_ = np.linalg.lstsq(a[keep], z[keep], rcond=None)
+        res = z - a @ coef
+        sig = 1.4826 * np.median(np.abs(res[keep])) + 1e-6
+        new = (res > -2.5 * sig) & (res < 4 * sig)
+        if np.array_equal(new, keep) or new.sum() < a.shape[1] * 3:
+            break
+        keep = new
+    # the smooth surface on the coarse grid, brought to full size
+    coarse = (a @ coef).reshape(sh, sw).astype(np.float32)
+    big = cv2.resize(coarse, (w, h), interpolation=cv2.INTER_LINEAR)
+    floor = max(1e-3, float(np.percentile(z, 99)) * 0.05)
     return np.maximum(big, floor).astype(np.float32)
 
 

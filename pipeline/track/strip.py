@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
-from scipy.ndimage import gaussian_filter1d
+from scipy.ndimage import gaussian_filter1d, median_filter
 
 from pipeline.track.image import sample
 
@@ -67,7 +67,10 @@ class StripState:
 
 def tangents_normals(nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit tangents and (upper-face) normals of a chain, each shape (M, 2)."""
-    t = np.gradient(nodes, axis=0)
+    t = np.empty_like(nodes)
+    t[1:-1] = nodes[2:] - nodes[:-2]
+    t[0] = nodes[1] - nodes[0]
+    t[-1] = nodes[-1] - nodes[-2]
     n = np.hypot(t[:, 0], t[:, 1])
     n = np.where(n < 1e-12, 1e-12, n)
     t = t / n[:, None]
@@ -123,8 +126,7 @@ def _edges_kernel(prof, win_i, half_i, nb, reach_i, level, min_contrast):
                     best = prof[i, j]
                     j0 = j
         core[i] = prof[i, j0]
-        if core[i] < 0.5 * lvl:
-            continue
+        weak = core[i] < 0.5 * lvl
         for sign in (1, -1):
             a = j0 + sign * (half_i + nb)
             b = j0 + sign * (half_i + 2 * nb)
@@ -140,12 +142,16 @@ def _edges_kernel(prof, win_i, half_i, nb, reach_i, level, min_contrast):
                 out_t[i] = out
             else:
                 out_b[i] = out
-            if lvl - out <= min_contrast * lvl:
+            if weak or lvl - out <= min_contrast * lvl:
                 continue
             mid = 0.5 * (lvl + out)
             lim = j0 + sign * reach_i
             j = j0 + sign
+            cap = max(core[i], lvl) + 0.1 * lvl
             while 0 <= j < k and (j - lim) * sign <= 0:
+                if prof[i, j] > cap:
+                    # something darker than the strip lies between: the drop, not an edge
+                    break
                 if prof[i, j] < mid:
                     p0 = prof[i, j - sign]
                     p1 = prof[i, j]
@@ -203,7 +209,8 @@ def _first_crossing(prof: np.ndarray, start: np.ndarray, mid: np.ndarray, direct
 
 
 def edges_along_normals(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray,
-                        half: float, level: float, search: float, step: float = 0.5):
+                        half: float, level: float, search: float, step: float = 0.5,
+                        min_contrast: float = 0.2):
     """Sub-pixel upper and lower edges of the strip along each node's normal.
 
     Parameters
@@ -218,6 +225,9 @@ def edges_along_normals(feature: np.ndarray, nodes: np.ndarray, normals: np.ndar
         Search beyond the half thickness, px.
     step : float
         Sampling step along the normal, px.
+    min_contrast : float
+        An edge counts as visible when the level beyond it is below the
+        strip's by at least this fraction of the strip's level.
 
     Returns
     -------
@@ -238,7 +248,7 @@ def edges_along_normals(feature: np.ndarray, nodes: np.ndarray, normals: np.ndar
     lvl = -1.0 if level is None else float(level)
     top, bot, core, out_top, out_bot = _edges_kernel(prof, win_i, int(round(half / step)),
                                                      int(round(2.5 / step)),
-                                                     int(round((2 * half + search) / step)), lvl, 0.2)
+                                                     int(round((2 * half + search) / step)), lvl, min_contrast)
     top = u[0] + top * step
     bot = u[0] + bot * step
     return top, bot, core, out_top, out_bot
@@ -273,25 +283,58 @@ def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
     best = float(rowscore.max())
     if best < 0.25:
         return None
-    y_guess = float(np.argmax(rowscore))
+    # the upper-most strong band (a shiny support mirrors the strip just below it)
+    cand = np.nonzero(rowscore > 0.7 * best)[0]
+    grp = cand[: int(np.argmax(np.diff(np.r_[cand, cand[-1] + 10]) > 2)) + 1]
+    peaks = [r for r in grp if rowscore[r] >= rowscore[max(r - 1, 0)] and rowscore[r] >= rowscore[min(r + 1, h - 1)]]
+    y_guess = float(peaks[0] if peaks else grp[np.argmax(rowscore[grp])])
     half_guess = 1.5
     xs = np.arange(w, dtype=float)
     nodes = np.column_stack([xs, np.full(w, y_guess)])
     normals = np.tile([0.0, -1.0], (w, 1))
-    top, bot, core, out_t, out_b = edges_along_normals(f, nodes, normals, half_guess, None, 4.0)
+    top, bot, core, out_t, out_b = edges_along_normals(f, nodes, normals, half_guess, None, 4.0,
+                                                      min_contrast=0.1)
     # the line: darker than what lies on both sides of it
     level0 = float(np.percentile(core, 90))
-    present = (core - np.maximum(out_t, out_b)) > 0.15 * level0
+    # (below it may be lighter, a dark support, or a shiny support's mirror image)
+    present = ((core - out_t) > 0.15 * level0) & (core > 0.75 * level0) & \
+        (((core - out_b) > 0.08 * level0) | (out_b > core + 0.04 * level0))
     both = np.isfinite(top) & np.isfinite(bot) & present
+    mirrored = False
     if both.sum() < min_fraction * w:
-        return None
+        # no lower edge: a mirror image of the strip right below it (shiny support)?
+        # the dark band from the upper edge down is then 2 h thick.
+        topok = np.isfinite(top) & (core > 0.6 * level0)
+        if topok.sum() < min_fraction * w:
+            return None
+        cols = np.nonzero(topok)[0]
+        y_top = y_guess - top[cols]
+        depth = np.arange(0.0, 30.0, 0.25)
+        prof = sample(f, np.repeat(cols[:, None].astype(float), depth.size, 1), y_top[:, None] + depth[None, :],
+                      fill=0.0)
+        below = np.median(prof[:, depth > 22], axis=1)
+        mid = 0.5 * (level0 + below)
+        # the first fall below mid after the band (start 1 px inside it)
+        band_w = np.full(cols.size, np.nan)
+        for k in range(cols.size):
+            idx = np.nonzero((prof[k] < mid[k]) & (depth > 1.0))[0]
+            if idx.size:
+                band_w[k] = depth[idx[0]]
+        if np.isfinite(band_w).sum() < min_fraction * w:
+            return None
+        half_m = 0.25 * float(np.nanmedian(band_w))
+        bot = np.where(topok, top - 2 * half_m, np.nan)
+        both = topok & present
+        mirrored = True
     width = top - bot
     clean = both & (np.maximum(np.abs(out_t), np.abs(out_b)) < 0.15 * level0)
-    thick_clean = bool(clean.sum() >= min_fraction * w)
+    thick_clean = bool(clean.sum() >= min_fraction * w) and not mirrored
     thick = float(np.median(width[clean if thick_clean else both]))
     level = float(np.median(core[both]))
     cy = np.where(both, y_guess - 0.5 * (top + bot), np.nan)
     # the strip's extent: the longest run of columns where the line is present
+    # (gaps of a few noisy columns closed)
+    present = median_filter(present.astype(np.uint8), size=9, mode="nearest") > 0
     runs = np.diff(np.concatenate([[0], present.astype(int), [0]]))
     starts, ends = np.nonzero(runs == 1)[0], np.nonzero(runs == -1)[0]
     longest = int(np.argmax(ends - starts))
@@ -370,7 +413,9 @@ def find_ends(feature: np.ndarray, nodes: np.ndarray, level: float, search: floa
 
 
 def update_strip(feature: np.ndarray, state: StripState, search: float, iterations: int = 2,
-                 smooth: float = 1.0, single_max: float = 1.5) -> StripState:
+                 smooth: float = 1.0, single_max: float = 1.5,
+                 wet: tuple[float, float] | None = None,
+                 floor: tuple[float, float] | None = None) -> StripState:
     """Track the centreline into a new frame, starting from ``state``.
 
     Parameters
@@ -387,6 +432,13 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
     single_max : float
         Largest displacement (px) accepted from a node where only one edge
         is seen.
+    wet : (s_left, s_right), optional
+        Arc lengths (px) of the wet zone: there the upper edge is the drop's
+        side and is not used (the drop masks it; its refraction spot could
+        mimic an edge).
+    floor : (a, b), optional
+        The rest line ``y = a x + b`` (px) of the centreline on the support:
+        the support is rigid, so the centreline never goes below it.
 
     Returns
     -------
@@ -403,6 +455,9 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
     for _ in range(iterations):
         _, q = tangents_normals(nodes)
         top, bot, _, o_t, o_b = edges_along_normals(feature, nodes, q, half, state.level, search)
+        if wet is not None:
+            s_nodes = np.linspace(0.0, state.length, m)
+            top = np.where((s_nodes > wet[0] - 2.0) & (s_nodes < wet[1] + 2.0), np.nan, top)
         width = top - bot
         if not thickness_clean:
             clean = np.isfinite(width) & (np.maximum(np.abs(o_t), np.abs(o_b)) < 0.15 * state.level) \
@@ -442,18 +497,25 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             nfit = max(3, int(round(12.0 / spacing)))
             for end_sel, side in ((idx < obs_i[0], obs_i[:nfit]), (idx > obs_i[-1], obs_i[-nfit:])):
                 if end_sel.any() and side.size >= 2:
-                    a, b = np.polyfit(side.astype(float), delta[side], 1)
-                    filled[end_sel] = a * idx[end_sel] + b
+                    xs_ = side.astype(float)
+                    xm, ym = xs_.mean(), delta[side].mean()
+                    var = ((xs_ - xm) ** 2).sum()
+                    a = ((xs_ - xm) * (delta[side] - ym)).sum() / var if var > 0 else 0.0
+                    filled[end_sel] = ym + a * (idx[end_sel] - xm)
             delta = np.where(okn, delta, filled)
             w = np.where(okn, w, 0.2)
         if smooth > 0:
             delta = gaussian_filter1d(delta * w, smooth, mode="nearest") / gaussian_filter1d(w, smooth, mode="nearest")
         nodes = nodes + delta[:, None] * q
+        if floor is not None:
+            nodes[:, 1] = np.minimum(nodes[:, 1], floor[0] * nodes[:, 0] + floor[1])
         el, er = find_ends(feature, nodes, state.level, search)
         el, er = float(np.clip(el, -search, search)), float(np.clip(er, -search, search))
         t, _ = tangents_normals(nodes)
         chain = np.vstack([nodes[0] - el * t[0], nodes[1:-1], nodes[-1] + er * t[-1]])
         nodes = resample(chain, m)
+        if floor is not None:
+            nodes[:, 1] = np.minimum(nodes[:, 1], floor[0] * nodes[:, 0] + floor[1])
     length = float(arc_length(nodes)[-1])
     held = False
     ref = state.rest_length

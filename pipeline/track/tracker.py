@@ -301,7 +301,8 @@ def track_frames(frames: Sequence[np.ndarray], fps: float, strip_length_mm: floa
                 vel = 0.8 * vel * np.minimum(1.0, vmax / np.maximum(sp, 1e-9))[:, None]
                 pred = StripState(state.nodes + vel, state.thickness, state.level, state.length,
                                   thickness_clean=state.thickness_clean, rest_length=state.rest_length)
-            new = update_strip(F, pred, s.search_px, s.strip_iterations, s.smooth_nodes)
+            new = update_strip(F, pred, s.search_px, s.strip_iterations if contact_started else 1, s.smooth_nodes,
+                               wet=prev_contacts, floor=(a_line, b_line + 0.05))
             if new.observed < 0.3:
                 lost_strip.append(i)
                 new = state  # keep the last good centreline

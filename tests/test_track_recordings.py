@@ -1,0 +1,80 @@
+"""Whole-recording accuracy on synthetic recordings with ground truth (pipeline.synth).
+
+Targets (strip >= 3 px thick, R >= 25 px, noise 2 % of the range): R within
+0.2 %, U within 0.5 %, impact time within 0.3 frame, contact lines within
+1 px RMS over every frame after impact, spreading_max within 1 %,
+centreline within 0.5 px RMS in every frame, length within 1 %, final
+state right.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.synth import Optics, Scenario, render_frames, truth_centerline, truth_frames, truth_summary
+from pipeline.track import track_frames
+
+FOLD = dict(n_frames=60, fold="open", fold_start_s=0.5e-3, fold_duration_s=2.5e-3)
+
+CASES = {
+    "flat-backlit": (dict(n_frames=50), dict()),
+    "open-fold-backlit": (FOLD, dict()),
+    "open-fold-frontlit": (FOLD, dict(lighting="frontlit")),
+    "open-fold-dust-vignetting-jpeg": (FOLD, dict(dust=8, vignetting=0.3, jpeg_quality=85)),
+    "flat-no-scale-12bit-defocus": (dict(n_frames=40, scale_given=False, drop_radius_mm=0.6),
+                                    dict(bit_depth=12, defocus_px=1.2)),
+}
+
+
+@pytest.fixture(scope="module", params=list(CASES))
+def tracked(request):
+    sc_kw, op_kw = CASES[request.param]
+    sc, op = Scenario(**sc_kw), Optics(**op_kw)
+    frames = list(render_frames(sc, op, seed=7))
+    res = track_frames(frames, fps=sc.fps, strip_length_mm=sc.strip_length_mm,
+                       mm_per_px=sc.mm_per_px if sc.scale_given else None, gravity_m_s2=sc.gravity_m_s2,
+                       full_scale=op.full_scale)
+    tf = truth_frames(sc)
+    return sc, res, tf, truth_centerline(sc), truth_summary(sc, tf, op)
+
+
+def test_drop_radius_speed_and_impact_time(tracked):
+    sc, res, _, _, truth = tracked
+    s = res.summary
+    assert abs(s["drop_radius_mm"] / truth["drop_radius_mm"] - 1) < 0.002
+    assert abs(s["impact_velocity_m_s"] / truth["impact_velocity_m_s"] - 1) < 0.005
+    assert abs(s["impact_frame"] - truth["impact_frame"]) < 0.3
+    assert abs(s["impact_time_s"] - truth["impact_time_s"]) < 0.3 / sc.fps
+    if not sc.scale_given:
+        assert abs(s["mm_per_px"] / sc.mm_per_px - 1) < 0.002
+        assert any("mm_per_px not given" in w for w in s["warnings"])
+
+
+def test_contact_lines_every_frame_after_impact(tracked):
+    sc, res, tf, _, truth = tracked
+    f, g = res.frames.set_index("frame"), tf.set_index("frame")
+    after = g.contact_left_mm.notna()
+    assert f.contact_left_mm[after].notna().all() and f.contact_right_mm[after].notna().all()
+    assert f.contact_left_mm[~after].isna().all()
+    err = np.r_[f.contact_left_mm[after] - g.contact_left_mm[after],
+                f.contact_right_mm[after] - g.contact_right_mm[after]] / sc.mm_per_px
+    assert np.sqrt(np.mean(err ** 2)) < 1.0
+    assert abs(res.summary["spreading_max_mm"] / truth["spreading_max_mm"] - 1) < 0.01
+    assert abs(res.summary["impact_position_mm"] - truth["impact_position_mm"]) / sc.mm_per_px < 1.0
+
+
+def test_centreline_every_frame_and_length(tracked):
+    sc, res, _, tc, truth = tracked
+    cl = res.centerline
+    worst = 0.0
+    for k, grp in tc.groupby("frame"):
+        mine = cl[cl.frame == k]
+        assert np.isclose(mine.s_mm.iloc[-1], sc.strip_length_mm)      # length held to L
+        x = np.interp(grp.s_mm, mine.s_mm, mine.x_mm)
+        z = np.interp(grp.s_mm, mine.s_mm, mine.z_mm)
+        e = np.hypot(x - grp.x_mm, z - grp.z_mm) / sc.mm_per_px
+        worst = max(worst, float(np.sqrt(np.mean(e ** 2))))
+    assert worst < 0.5
+    assert res.summary["strip_stretch_max"] < 0.01
+    assert res.summary["final_state"] == truth["final_state"]
