@@ -67,6 +67,7 @@ def test_truncated_file_reports_and_fails_cleanly(recording, tmp_path, capsys):
     rc = main(["track", str(bad), "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err.strip()
     assert rc == 2 and "Traceback" not in err and len(err.splitlines()) == 1
+    assert "truncated" in err and "frames are readable" in err
     assert not (tmp_path / "o").exists()
 
 
@@ -97,18 +98,14 @@ def test_too_few_frames_before_impact(frames):
 
 
 def test_no_drop_and_drop_missing_the_strip(frames):
-    rest = [np.full_like(frames[0], frames[0][0, 0])] * 0
-    sc = Scenario(n_frames=30)
-    no_drop = [f.copy() for f in frames[:1]] * 5
-    # the first frame with the drop painted out: the background row above it
+    # the first frame with the drop painted out, repeated: no drop anywhere
     f0 = frames[0].copy()
     f0[:150] = np.median(f0[:10])
     with pytest.raises(MeasurementError, match="no drop"):
-        track_frames([f0] * 8, fps=sc.fps, strip_length_mm=8.0, mm_per_px=0.02)
+        track_frames([f0] * 8, fps=SC.fps, strip_length_mm=8.0, mm_per_px=0.02)
     # the recording ends before the drop meets the strip
     with pytest.raises(MeasurementError, match="does not reach the strip|never meets"):
-        track_frames(frames[:9], fps=sc.fps, strip_length_mm=8.0, mm_per_px=0.02)
-    _ = rest, no_drop
+        track_frames(frames[:9], fps=SC.fps, strip_length_mm=8.0, mm_per_px=0.02)
 
 
 def test_blank_and_saturated_frames(frames):

@@ -119,6 +119,10 @@ def main(argv: list[str] | None = None) -> int:
         cv2.setNumThreads(1)
     except Exception:  # pragma: no cover
         pass
+    try:  # one core
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    except (AttributeError, OSError):  # pragma: no cover
+        pass
     from pipeline.io import open_recording
     from pipeline.outputs import write_text
     from pipeline.synth import Optics, Scenario, render_frames, render_recording, truth_centerline, truth_frames

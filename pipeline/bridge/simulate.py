@@ -71,6 +71,36 @@ def _final_mm(res, lec_mm: float) -> np.ndarray:
     return np.asarray(res.x[-1], dtype=float) * lec_mm
 
 
+def observed_encapsulation(cl: pd.DataFrame, frames: pd.DataFrame, frame: int, radius_mm: float,
+                           settings: BridgeSettings, lec_mm: float, warn: list,
+                           wet_frame: int | None = None) -> tuple[float | None, str | None]:
+    """The simulator's encapsulation measure and open/encapsulated rule applied to a tracked frame.
+
+    Uses the tracked centreline of ``frame`` (in l_ec), the wet zone tracked at
+    maximal spreading (``wet_frame``; pinned there, as in the simulation; None:
+    the last tracked contact lines) and the liquid area of the scene.  Returns
+    (encapsulation, state), or (None, None) with a warning when it cannot be evaluated.
+    """
+    from pipeline.sim import classify, encapsulation
+    try:
+        c = cl[cl["frame"] == frame].sort_values("s_mm")
+        q = c[["x_mm", "z_mm"]].to_numpy(float) / lec_mm
+        sel = frames["frame"] == wet_frame if wet_frame is not None else frames["frame"] <= frame
+        f = frames[sel][["contact_left_mm", "contact_right_mm"]].apply(pd.to_numeric, errors="coerce").dropna()
+        if f.empty:
+            raise MeasurementError("no tracked contact lines")
+        s1, s2 = (float(v) / lec_mm for v in f.iloc[-1])
+        L = float(c["s_mm"].iloc[-1]) / lec_mm
+        s1, s2 = max(s1, 0.0), min(s2, L)
+        area = drop_area_mm2(radius_mm, settings.area_rule) / lec_mm ** 2
+        e = float(encapsulation(q, s1, s2, area))
+        return e, classify(e)
+    except (MeasurementError, ValueError, FloatingPointError, IndexError) as exc:
+        warn.append({"stage": "bridge", "message": f"the simulator's encapsulation rule could not be applied to "
+                     f"the tracked frame {frame}: {exc}"})
+        return None, None
+
+
 def compare_recording(job: dict) -> dict:
     """Simulate one tracked recording and compare; writes its outputs (worker side).
 
@@ -172,6 +202,9 @@ def compare_recording(job: dict) -> dict:
             obs_final = cl.loc[cl["frame"] == last, ["x_mm", "z_mm"]].to_numpy(float)
             pred_final = _final_mm(nominal, lec)
             err_shape = shape_error(obs_final, pred_final, length_mm)
+            wf = s.get("spreading_max_frame")
+            enc_obs, state_obs_rule = observed_encapsulation(cl, frames, last, radius, settings, lec, warn,
+                                                             int(wf) if wf is not None else None)
 
             # time-matched overlays ---------------------------------------------------
             tracked_frames = np.unique(cl["frame"].to_numpy(int))
@@ -231,6 +264,10 @@ def compare_recording(job: dict) -> dict:
         if not robust:
             warn.append({"stage": "bridge", "message": "the predicted final state flips within Delta +- "
                          f"{settings.sensitivity_sigma:g} sigma ({sensitivity['final_state']})"})
+    if state_obs_rule is not None and state_obs_rule != s.get("final_state"):
+        warn.append({"stage": "bridge", "message": f"the tracker calls the final state {s.get('final_state')}, "
+                     f"the simulator's rule applied to the tracked shape {state_obs_rule} "
+                     f"(encapsulation {enc_obs:.3f}): the two stages' definitions disagree here"})
     area = drop_area_mm2(radius, settings.area_rule)
     measured = s.get("spreading_max_mm")
     comp = {
@@ -251,6 +288,8 @@ def compare_recording(job: dict) -> dict:
         "spreading_law_scatter_mm": scatter,
         "final_state_observed": s.get("final_state"),
         "final_state_predicted": nominal.final_state,
+        "encapsulation_observed": enc_obs,
+        "final_state_observed_sim_rule": state_obs_rule,
         "encapsulation_predicted": float(nominal.encapsulation),
         "shape_error": err_shape,
         "final_state_delta_minus": sensitivity["final_state"]["minus"] if sensitivity else None,

@@ -146,7 +146,10 @@ def _card(P: _Page, rid: str, run_dir: Path, row: pd.Series, comp: dict | None) 
              ("Delta predicted (mm)", row.get("spreading_predicted_mm")),
              ("stderr (mm)", row.get("spreading_predicted_stderr_mm")),
              ("sigma with scatter (mm)", row.get("spreading_prediction_sigma_mm")),
-             ("final observed", row.get("final_state_observed")),
+             ("final observed (tracker)", row.get("final_state_observed")),
+             ("observed, simulator's rule", row.get("final_state_observed_sim_rule")),
+             ("encapsulation observed", row.get("encapsulation_observed")),
+             ("encapsulation predicted", row.get("encapsulation_predicted")),
              ("final predicted", row.get("final_state_predicted")),
              ("robust within Delta +- sigma", row.get("prediction_robust")),
              ("shape error", row.get("shape_error")), ("numerical error", row.get("numerical_error"))]
@@ -272,7 +275,8 @@ def write_report(run_dir: str | Path, title: str = "Drop impact on elastic strip
     P.sections.append("<h2>Data set</h2>" + head + table(ds))
     show = [c for c in ("id", "series", "drop_radius_mm", "impact_velocity_m_s", "weber", "spreading_measured_mm",
                         "spreading_predicted_mm", "spreading_predicted_stderr_mm", "final_state_observed",
-                        "final_state_predicted", "prediction_robust", "shape_error", "numerical_error", "status")
+                        "final_state_observed_sim_rule", "final_state_predicted", "prediction_robust", "shape_error",
+                        "numerical_error", "status")
             if c in ex]
     P.sections.append("<h3>Experiments</h3>" + table(ex[show], status_col="status"))
 

@@ -126,10 +126,12 @@ def _phase_line(sweep: pd.DataFrame, ex: pd.DataFrame, length: float, area: floa
         ax.scatter(gg["spreading"], gg["encapsulation"], marker=STATE_MARKERS.get(st, "x"), s=60, alpha=0.35,
                    color=STATE_COLOURS.get(st, "grey"), label=f"simulated grid: {st}")
     ax.axhline(threshold, color="k", ls=":", lw=1, label="encapsulation threshold")
-    if len(ex) and "encapsulation_predicted" in ex:
-        for st, gg in ex.groupby(ex["final_state_observed"].astype(str)):
+    ycol = "encapsulation_observed" if "encapsulation_observed" in ex else "encapsulation_predicted"
+    scol = "final_state_observed_sim_rule" if "final_state_observed_sim_rule" in ex else "final_state_observed"
+    if len(ex) and ycol in ex:
+        for st, gg in ex.groupby(ex[scol].astype(str)):
             x = pd.to_numeric(gg["spreading_measured_over_l_ec"], errors="coerce")
-            y = pd.to_numeric(gg["encapsulation_predicted"], errors="coerce")
+            y = pd.to_numeric(gg[ycol], errors="coerce")
             ok = np.isfinite(x) & np.isfinite(y)
             if ok.any():
                 ax.scatter(x[ok], y[ok], marker=STATE_MARKERS.get(st, "x"), s=40, edgecolor="k", zorder=3,
@@ -137,7 +139,7 @@ def _phase_line(sweep: pd.DataFrame, ex: pd.DataFrame, length: float, area: floa
                 for (_, r), xx, yy in zip(gg[ok].iterrows(), x[ok], y[ok]):
                     ax.annotate(str(r["id"]), (xx, yy), fontsize=6, xytext=(3, 3), textcoords="offset points")
     ax.set_xlabel("Delta / l_ec (recordings: measured Delta)")
-    ax.set_ylabel("encapsulation (simulated)")
+    ax.set_ylabel("encapsulation (grid: simulated; recordings: tracked shape)")
     ax.set_ylim(0, 1.05)
     ax.set_title(f"L / l_ec = {length:.3g}" + (f", A / l_ec^2 = {area:.3g}" if area is not None else ""), fontsize=9)
     _legend(ax, fontsize=6, loc="lower right")

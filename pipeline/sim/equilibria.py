@@ -28,6 +28,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from pipeline.errors import ParameterError, SimulationError
 from pipeline.sim import drop as _drop
@@ -250,19 +251,30 @@ def encapsulation(x: np.ndarray, s1: float, s2: float, area: float, ds: float) -
     return float(_enc(x, s1, s2, area, ds))
 
 
+@njit(cache=True)
+def _crosses(x: np.ndarray) -> bool:
+    """Whether two non-adjacent segments of polyline x (shape (N+1, 2)) properly intersect."""
+    n = x.shape[0] - 1
+    for i in range(n):
+        ax, az, bx, bz = x[i, 0], x[i, 1], x[i + 1, 0], x[i + 1, 1]
+        lox, hix = min(ax, bx), max(ax, bx)
+        loz, hiz = min(az, bz), max(az, bz)
+        for j in range(i + 2, n):
+            cx, cz, dx, dz = x[j, 0], x[j, 1], x[j + 1, 0], x[j + 1, 1]
+            if max(cx, dx) < lox or min(cx, dx) > hix or max(cz, dz) < loz or min(cz, dz) > hiz:
+                continue
+            o1 = (bx - ax) * (cz - az) - (bz - az) * (cx - ax)
+            o2 = (bx - ax) * (dz - az) - (bz - az) * (dx - ax)
+            o3 = (dx - cx) * (az - cz) - (dz - cz) * (ax - cx)
+            o4 = (dx - cx) * (bz - cz) - (dz - cz) * (bx - cx)
+            if o1 * o2 < 0.0 and o3 * o4 < 0.0:
+                return True
+    return False
+
+
 def self_crossing(x: np.ndarray) -> bool:
     """Whether the polyline x (shape (N+1, 2)) crosses itself (non-adjacent segments intersect)."""
-    p, q = x[:-1], x[1:]
-    n = p.shape[0]
-    i, j = np.triu_indices(n, k=2)
-    a, b, c, d = p[i], q[i], p[j], q[j]
-
-    def orient(u, v, w):
-        return (v[:, 0] - u[:, 0]) * (w[:, 1] - u[:, 1]) - (v[:, 1] - u[:, 1]) * (w[:, 0] - u[:, 0])
-
-    o1, o2, o3, o4 = orient(a, b, c), orient(a, b, d), orient(c, d, a), orient(c, d, b)
-    hit = (o1 * o2 < 0) & (o3 * o4 < 0)
-    return bool(np.any(hit))
+    return bool(_crosses(np.ascontiguousarray(x, dtype=float)))
 
 
 def shape_distance(x: np.ndarray, y: np.ndarray) -> float:

@@ -33,12 +33,21 @@ class Normalizer:
     invert: bool
     background: np.ndarray
 
+    def __post_init__(self):
+        # F = offset + gain * raw, precomputed per pixel
+        inv = (1.0 / (self.full_scale * self.background.astype(np.float64)))
+        if self.invert:   # F = 1 - (1 - raw/fs) / B
+            gain, offset = inv, 1.0 - 1.0 / self.background.astype(np.float64)
+        else:             # F = 1 - (raw/fs) / B
+            gain, offset = -inv, np.ones_like(inv)
+        object.__setattr__(self, "_gain", gain.astype(np.float32))
+        object.__setattr__(self, "_offset", offset.astype(np.float32))
+
     def __call__(self, frame: np.ndarray) -> np.ndarray:
         """Feature map of one raw frame, shape (H, W), float32, ~0 background, ~1 features."""
-        img = frame.astype(np.float32) * np.float32(1.0 / self.full_scale)
-        if self.invert:
-            img = np.float32(1.0) - img
-        f = np.float32(1.0) - img / self.background
+        f = frame.astype(np.float32)
+        f *= self._gain
+        f += self._offset
         return f
 
 
@@ -89,7 +98,8 @@ def estimate_background(img: np.ndarray, feature_px: float | None = None, degree
     keep = z >= np.median(z)
     coef = None
     for _ in range(8):
-        coef, *_ = np.linalg.lstsq(a[keep], z[keep], rcond=None)
+        ak = a[keep]
+        coef = np.linalg.solve(ak.T @ ak + 1e-9 * np.eye(a.shape[1]), ak.T @ z[keep])
         res = z - a @ coef
         sig = 1.4826 * np.median(np.abs(res[keep])) + 1e-6
         new = (res > -2.5 * sig) & (res < 4 * sig)
@@ -174,7 +184,7 @@ def frame_quality(frame: np.ndarray, full_scale: float) -> tuple[bool, float]:
     saturated : float
         Fraction of pixels at the full-scale value.
     """
-    sub = frame[::2, ::2]
+    sub = frame[::4, ::4]
     sat = float(np.count_nonzero(sub >= full_scale)) / sub.size
     lo, hi = np.percentile(sub, [0.5, 99.5])
     usable = (hi - lo) > 0.05 * full_scale and sat < 0.5

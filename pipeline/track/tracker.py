@@ -142,10 +142,17 @@ def track_recording(video_path: str | os.PathLike, meta: Any = None, settings: T
     if m.fps is None:
         raise ParameterError("fps missing: the file does not carry a frame rate; give it in the sidecar "
                              "or with --fps", src)
-    return track_frames(frames, fps=m.fps, strip_length_mm=m.strip_length_mm, mm_per_px=m.mm_per_px,
-                        gravity_m_s2=m.gravity_m_s2, liquid_density_kg_m3=m.liquid_density_kg_m3,
-                        surface_tension_n_m=m.surface_tension_n_m, full_scale=full_scale, settings=settings,
-                        source=src, progress=progress, warnings=warnings)
+    declared = max(n_decl, int(getattr(rec, "n_declared", 0) or 0))
+    try:
+        return track_frames(frames, fps=m.fps, strip_length_mm=m.strip_length_mm, mm_per_px=m.mm_per_px,
+                            gravity_m_s2=m.gravity_m_s2, liquid_density_kg_m3=m.liquid_density_kg_m3,
+                            surface_tension_n_m=m.surface_tension_n_m, full_scale=full_scale, settings=settings,
+                            source=src, progress=progress, warnings=warnings)
+    except MeasurementError as exc:
+        if declared > len(frames):
+            raise MeasurementError(f"{exc.detail} (the file is truncated: only {len(frames)} of {declared} "
+                                   "frames are readable)", src) from None
+        raise
 
 
 def _full_scale(frame: np.ndarray) -> float:
@@ -283,7 +290,7 @@ def track_frames(frames: Sequence[np.ndarray], fps: float, strip_length_mm: floa
     seed = None
     clipped_frames = []
     lost_strip = []
-    bar = progress_bar(total=n, desc=f"track {Path(source).name}", unit="frame") if progress else None
+    bar = progress_bar(total=n, desc="frames tracked", unit="frame") if progress else None
     try:
         for i in range(n):
             if bar is not None:
