@@ -53,3 +53,13 @@ def test_atomic_output_dir_replaces_only_when_complete(tmp_path):
 def test_module_entry_point_runs():
     r = subprocess.run([sys.executable, "-m", "pipeline", "--version"], capture_output=True, text=True)
     assert r.returncode == 0 and r.stdout.startswith("pipeline ")
+
+
+def test_written_files_are_readable_by_others(tmp_path):
+    from pipeline.outputs import write_text
+    write_text(tmp_path / "a.md", "x")
+    write_json(tmp_path / "b.json", {})
+    with atomic_output_dir(tmp_path / "d") as d:
+        pass
+    for p in (tmp_path / "a.md", tmp_path / "b.json", tmp_path / "d"):
+        assert p.stat().st_mode & 0o044 == 0o044, p
