@@ -18,8 +18,10 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
+from pipeline.errors import MeasurementError
 from pipeline.outputs import atomic_output_dir
 from pipeline.report import figures as F
+from pipeline.report.overlay import estimate_origin_px, mm_to_px
 from pipeline.report.html import esc, fmt, img, page, table
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -120,18 +122,18 @@ def _frames_for_montage(video: str, summary: dict, frames: pd.DataFrame):
             kmax = int(frames.loc[sp.idxmax(), "frame"]) if sp.notna().any() else n // 2
         picks = [("before impact", before), ("maximal spreading", kmax), ("final", n - 1)]
         images = [(f"{t} (frame {k})", np.asarray(rec.get_frame(k))) for t, k in picks]
-    return images
+        first = np.asarray(rec.get_frame(0))
+    return images, first
 
 
-def _mm_to_px(summary: dict, cal: dict | None, x_mm: np.ndarray, z_mm: np.ndarray):
-    """Pixel coordinates of contract coordinates, when the tracker recorded its calibration."""
-    c = cal or summary
-    origin = c.get("origin_px") or summary.get("origin_px")
-    s = c.get("mm_per_px") or summary.get("mm_per_px")
-    if origin is None or s is None:
-        return None
-    ox, oy = float(origin[0]), float(origin[1])
-    return ox + x_mm / s, oy - z_mm / s
+def _origin(summary: dict, first: np.ndarray, length_mm: float | None) -> tuple[tuple[float, float], str]:
+    """The pixel origin: the tracker's ``origin_px`` or the report's own registration of frame 0."""
+    if summary.get("origin_px") is not None:
+        o = summary["origin_px"]
+        return (float(o[0]), float(o[1])), "tracker's origin"
+    if not length_mm:
+        raise MeasurementError("no origin_px from the tracker and no strip length to register frame 0")
+    return estimate_origin_px(first, float(summary["mm_per_px"]), float(length_mm)), "origin registered by the report"
 
 
 def _card(P: _Page, rid: str, run_dir: Path, row: pd.Series, comp: dict | None) -> str:
@@ -175,7 +177,7 @@ def _card(P: _Page, rid: str, run_dir: Path, row: pd.Series, comp: dict | None) 
     video = (comp or {}).get("video") or str(row.get("video", ""))
     if frames is not None and video:
         try:
-            images = _frames_for_montage(video, summary, frames)
+            images, first = _frames_for_montage(video, summary, frames)
         except Exception as exc:
             images = None
             P.problems.append({"id": rid, "stage": "report", "message": f"frames not read: {exc}"})
@@ -186,15 +188,19 @@ def _card(P: _Page, rid: str, run_dir: Path, row: pd.Series, comp: dict | None) 
                 f_last = int(cl["frame"].max())
                 k_img = images[-1][1]
                 c = cl[cl["frame"] == f_last]
-                px = _mm_to_px(summary, _read_json(rec / "track" / "calibration.json"),
-                               c["x_mm"].to_numpy(float), c["z_mm"].to_numpy(float))
-                if px is not None:
+                try:
+                    length = (comp or {}).get("model", {}).get("length_over_l_ec")
+                    length = length * comp["l_ec_mm"] if length else float(cl["s_mm"].max())
+                    origin, how = _origin(summary, first, length)
+                    px = mm_to_px(c["x_mm"].to_numpy(float), c["z_mm"].to_numpy(float), origin,
+                                  float(summary["mm_per_px"]))
                     figs.append(P.figure(f"{rid}: tracked centreline on the final frame",
                                          lambda: F.centerline_on_image(k_img, px[0], px[1],
-                                                                       f"tracked centreline, frame {f_last}"), rid))
-                else:
+                                                                       f"tracked centreline, frame {f_last} ({how})"),
+                                         rid))
+                except (MeasurementError, KeyError, TypeError, ValueError) as exc:
                     P.problems.append({"id": rid, "stage": "report", "message":
-                                       "the tracker recorded no pixel origin; centreline not drawn over the image"})
+                                       f"centreline not drawn over the image: {exc}"})
     if comp is not None and cl is not None:
         pred = _read_csv(rec / "simulation" / "predicted_final_mm.csv")
         f_last = int(cl["frame"].max())

@@ -254,6 +254,64 @@ def edges_along_normals(feature: np.ndarray, nodes: np.ndarray, normals: np.ndar
     return top, bot, core, out_top, out_bot
 
 
+def ridge_inside(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray, half: float, sign: np.ndarray,
+                 noise: float, reach: float = 2.0, step: float = 0.5) -> np.ndarray:
+    """Centre of the strip where it lies inside the drop's silhouette (no clean edge).
+
+    The strip differs only slightly from the drop there (lighter in a backlit
+    image).  A matched filter (mean over the strip's thickness minus the mean
+    of two flanks 2 px wide) is evaluated at offsets within ``reach`` of the
+    prediction; its extremum of the expected sign, when significant (4 noise
+    standard deviations of the filter), gives the offset, refined by a
+    parabola.
+
+    Parameters
+    ----------
+    feature : ndarray, shape (H, W), float32
+    nodes, normals : ndarray, shape (n, 2)
+    half : float
+        Half thickness, px.
+    sign : ndarray, shape (n,)
+        +1 where the strip is darker than its surroundings, -1 where lighter.
+    noise : float
+        Standard deviation of the feature map's noise.
+
+    Returns
+    -------
+    ndarray, shape (n,): offsets along the normal, px; NaN where not significant.
+    """
+    n = nodes.shape[0]
+    if n == 0:
+        return np.empty(0)
+    nh = int(np.ceil((reach + half + 2.5) / step))
+    u = np.arange(-nh, nh + 1) * step
+    px = nodes[:, 0:1] + normals[:, 0:1] * u[None, :]
+    py = nodes[:, 1:2] + normals[:, 1:2] * u[None, :]
+    prof = sample(feature, px, py, fill=0.0)
+    cs = np.arange(-reach, reach + step / 2, step)
+    resp = np.empty((n, cs.size))
+    n_in = 0
+    for k, c in enumerate(cs):
+        d = np.abs(u - c)
+        inner = d <= 0.8 * half
+        flank = (d >= half + 0.5) & (d <= half + 2.5)
+        n_in = int(inner.sum())
+        resp[:, k] = prof[:, inner].mean(axis=1) - prof[:, flank].mean(axis=1)
+    resp *= sign[:, None]
+    kbest = np.argmax(resp, axis=1)
+    rows = np.arange(n)
+    best = resp[rows, kbest]
+    # parabolic refinement
+    k0 = np.clip(kbest, 1, cs.size - 2)
+    y0, y1, y2 = resp[rows, k0 - 1], resp[rows, k0], resp[rows, k0 + 1]
+    den = y0 - 2 * y1 + y2
+    frac = np.where(np.abs(den) > 1e-12, 0.5 * (y0 - y2) / np.where(np.abs(den) > 1e-12, den, 1.0), 0.0)
+    off = cs[k0] + np.clip(frac, -1, 1) * step
+    sig = 4.0 * noise * np.sqrt(1.0 / max(n_in, 1) + 0.5 / (2.0 / step))
+    inside = (kbest > 0) & (kbest < cs.size - 1)
+    return np.where((best > sig) & inside, off, np.nan)
+
+
 def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
                  min_fraction: float = 0.15) -> StripState | None:
     """Find the flat strip at rest in a feature map.
@@ -415,7 +473,7 @@ def find_ends(feature: np.ndarray, nodes: np.ndarray, level: float, search: floa
 def update_strip(feature: np.ndarray, state: StripState, search: float, iterations: int = 2,
                  smooth: float = 1.0, single_max: float = 1.5,
                  wet: tuple[float, float] | None = None,
-                 floor: tuple[float, float] | None = None) -> StripState:
+                 floor: tuple[float, float] | None = None, noise: float | None = None) -> StripState:
     """Track the centreline into a new frame, starting from ``state``.
 
     Parameters
@@ -439,6 +497,9 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
     floor : (a, b), optional
         The rest line ``y = a x + b`` (px) of the centreline on the support:
         the support is rigid, so the centreline never goes below it.
+    noise : float, optional
+        Noise of the feature map; given, the strip is also followed where it
+        lies inside the drop's silhouette (see :func:`ridge_inside`).
 
     Returns
     -------
@@ -477,6 +538,14 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         single = np.where(np.abs(single) <= single_max, single, np.nan)
         delta = np.where(both, c_both, single)
         w = np.where(both, 1.0, np.where(np.isfinite(single), 0.5, 0.0))
+        if noise is not None:
+            # hidden inside the drop's silhouette: dark on both sides, no clean edge
+            hidden = ~np.isfinite(delta) & (np.minimum(o_t, o_b) > 0.7 * state.level)
+            if hidden.any():
+                sgn = np.where(state.level > 0.5 * (o_t + o_b), 1.0, -1.0)[hidden]
+                r = ridge_inside(feature, nodes[hidden], q[hidden], half, sgn, noise)
+                delta[hidden] = r
+                w[hidden] = np.where(np.isfinite(r), 0.3, 0.0)
         # the end nodes' normals cross the tip: not a clean profile
         spacing = state.length / max(m - 1, 1)
         tip = max(1, int(np.ceil(2 * half / spacing)))

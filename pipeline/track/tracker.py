@@ -243,6 +243,8 @@ def track_frames(frames: Sequence[np.ndarray], fps: float, strip_length_mm: floa
     if rest is None:
         raise MeasurementError(f"no strip found in frame {first} (no long horizontal line of contrast)", source)
     half = 0.5 * rest.thickness
+    # noise of the feature map, from pixel-to-pixel differences of the first frame
+    noise = float(1.4826 * np.median(np.abs(np.diff(F0[::2, ::2], axis=1))) / np.sqrt(2.0))
     a_line, b_line = np.polyfit(rest.nodes[:, 0], rest.nodes[:, 1], 1)
 
     def face_row(x: float) -> float:
@@ -309,7 +311,7 @@ def track_frames(frames: Sequence[np.ndarray], fps: float, strip_length_mm: floa
                 pred = StripState(state.nodes + vel, state.thickness, state.level, state.length,
                                   thickness_clean=state.thickness_clean, rest_length=state.rest_length)
             new = update_strip(F, pred, s.search_px, s.strip_iterations if contact_started else 1, s.smooth_nodes,
-                               wet=prev_contacts, floor=(a_line, b_line + 0.05))
+                               wet=prev_contacts, floor=(a_line, b_line + 0.05), noise=noise)
             if new.observed < 0.3:
                 lost_strip.append(i)
                 new = state  # keep the last good centreline
