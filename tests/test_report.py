@@ -112,3 +112,17 @@ def test_load_check_detects_a_broken_figure(tmp_path):
                                             "<h2>Warnings", 1))
     images, broken, text = load_check(bad, tmp_path)
     assert broken == 1 and "corrupt" in text
+
+
+@pytest.mark.parametrize("lighting", ["backlit", "frontlit"])
+def test_origin_registration_matches_the_synthetic_truth(lighting):
+    from pipeline.errors import MeasurementError
+    from pipeline.report.overlay import estimate_origin_px
+    from pipeline.synth import Optics, Renderer, Scenario
+    sc = Scenario(n_frames=20, impact_frame=12.4, strip_left_px=57.3, strip_row_px=180.6, strip_length_mm=7.0, mm_per_px=0.02)
+    frame0 = Renderer(sc, Optics(lighting=lighting), 3).frame(0)
+    col, row = estimate_origin_px(frame0, sc.mm_per_px, sc.strip_length_mm)
+    assert col == pytest.approx(sc.origin_px[0], abs=0.6)
+    assert row == pytest.approx(sc.origin_px[1], abs=0.6)
+    with pytest.raises(MeasurementError, match="px long"):
+        estimate_origin_px(frame0, sc.mm_per_px, 2 * sc.strip_length_mm)   # the strip is not that long

@@ -139,3 +139,18 @@ def test_cli_help_runs_without_importing_heavy_modules():
     out = subprocess.run([sys.executable, "-m", "pipeline", "track", "--help"], capture_output=True, text=True,
                          cwd=REPO)
     assert out.returncode == 0 and "--mm-per-px" in out.stdout
+
+
+def test_drop_missing_the_strip():
+    """A drop falling beside a short strip: a clear MeasurementError, not contact lines from nowhere."""
+    from pipeline.track import artificial as art
+
+    rng = np.random.default_rng(9)
+    strip = np.array([[30.0, 200.3], [250.0, 200.3]])
+    frames = []
+    for k in range(14):
+        y = 60 + 14 * k
+        img = art.render((256, 512), strip, 4.0, (380.0, y, 26.0), rng=rng, support_y=202.3, wet_side_only=False)
+        frames.append(art.to_uint8(img))
+    with pytest.raises(MeasurementError, match="misses the strip"):
+        track_frames(frames, fps=1e4, strip_length_mm=4.4, mm_per_px=0.02, gravity_m_s2=0.0)

@@ -78,3 +78,19 @@ def test_centreline_every_frame_and_length(tracked):
     assert worst < 0.5
     assert res.summary["strip_stretch_max"] < 0.01
     assert res.summary["final_state"] == truth["final_state"]
+
+
+def test_final_state_encapsulated_and_drop_measured():
+    """Encapsulating fold (the strip closes over the drop): final state, R and U still right."""
+    sc = Scenario(n_frames=60, fold="encapsulated", fold_start_s=0.5e-3, fold_duration_s=2.5e-3)
+    op = Optics()
+    frames = list(render_frames(sc, op, seed=5))
+    res = track_frames(frames, fps=sc.fps, strip_length_mm=sc.strip_length_mm, mm_per_px=sc.mm_per_px,
+                       full_scale=op.full_scale)
+    truth = truth_summary(sc, truth_frames(sc), op)
+    assert truth["final_state"] == "encapsulated"
+    assert res.summary["final_state"] == "encapsulated"
+    assert res.summary["encapsulation_angle_deg"] > 330
+    assert abs(res.summary["drop_radius_mm"] / truth["drop_radius_mm"] - 1) < 0.002
+    assert abs(res.summary["impact_velocity_m_s"] / truth["impact_velocity_m_s"] - 1) < 0.005
+    assert abs(res.summary["spreading_max_mm"] / truth["spreading_max_mm"] - 1) < 0.01

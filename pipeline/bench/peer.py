@@ -246,7 +246,7 @@ def _ratio(rows: list[dict], problem: str, project_solver: str) -> dict:
 #: the project's runs: per problem, groups of (resolutions, tolerances); the tolerance is the
 #: integrator's (absolute, positions in L) -- the vibration amplitude is 1e-4 L, so it needs smaller ones
 PROJECT_RUNS = {"static": [((10, 20, 40, 80, 160, 320), (1e-3, 1e-4, 1e-6))],
-                "vibration": [((10, 20, 40, 80, 160), (1e-6, 1e-8)), ((160, 320, 640), (1e-10,))]}
+                "vibration": [((10, 20, 40, 80, 160), (1e-6, 1e-8)), ((160, 320, 640), (1e-10,)), ((320, 640), (1e-12,))]}
 
 
 def run(outdir, peer_static_n=PEER_N_STATIC, peer_vib_n=PEER_N_VIB, project_runs=None, log=print) -> dict:

@@ -30,6 +30,9 @@ SCENARIOS = {
                                        dict(dust=8, vignetting=0.3, jpeg_quality=85)),
     "flat, no scale, 12 bit, defocus 1.2 px, R 30 px": (dict(n_frames=40, scale_given=False, drop_radius_mm=0.6),
                                                         dict(bit_depth=12, defocus_px=1.2)),
+    "open fold, shiny support": (dict(n_frames=60, fold="open", fold_start_s=0.5e-3, fold_duration_s=2.5e-3),
+                                 dict(support="reflective")),
+    "encapsulating fold (strip passes in front of the drop)": (dict(fold="encapsulated"), dict()),
 }
 
 
@@ -159,14 +162,20 @@ def main(argv: list[str] | None = None) -> int:
     sc, op = Scenario(n_frames=200, fold="open", fold_start_s=0.5e-3, fold_duration_s=5e-3), Optics()
     with tempfile.TemporaryDirectory() as tmp:
         paths = render_recording(sc, Path(tmp) / "bench.avi", op, seed=1)
-        t0 = time.perf_counter()
-        with open_recording(paths["video"]) as rec:
-            frames = [np.asarray(f) for f in rec.iter_frames()]
-        t_decode = time.perf_counter() - t0
-        track_frames(frames[:40], fps=sc.fps, strip_length_mm=sc.strip_length_mm, mm_per_px=sc.mm_per_px)  # warm
-        t0 = time.perf_counter()
-        track_frames(frames, fps=sc.fps, strip_length_mm=sc.strip_length_mm, mm_per_px=sc.mm_per_px)
-        t_track = time.perf_counter() - t0
+        # best of 3 of each (the machine may be shared), interleaved
+        t_decode = t_track = np.inf
+        track_frames_warm = False
+        for _ in range(3):
+            t0 = time.perf_counter()
+            with open_recording(paths["video"]) as rec:
+                frames = [np.asarray(f) for f in rec.iter_frames()]
+            t_decode = min(t_decode, time.perf_counter() - t0)
+            if not track_frames_warm:   # compile / warm the caches once
+                track_frames(frames[:40], fps=sc.fps, strip_length_mm=sc.strip_length_mm, mm_per_px=sc.mm_per_px)
+                track_frames_warm = True
+            t0 = time.perf_counter()
+            track_frames(frames, fps=sc.fps, strip_length_mm=sc.strip_length_mm, mm_per_px=sc.mm_per_px)
+            t_track = min(t_track, time.perf_counter() - t0)
     n = len(frames)
     decode_fps = n / t_decode
     track_fps = n / t_track
@@ -231,7 +240,12 @@ def main(argv: list[str] | None = None) -> int:
              "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for _, r in df.iterrows():
         lines.append("| " + " | ".join(fmt(r.get(c, np.nan)) if c in r else "" for c in cols) + " |")
-    lines += ["", "## Throughput (one core, 512x256 8-bit AVI, open fold, 200 frames)", "",
+    try:
+        load = "load average %.1f %.1f %.1f on %d cores" % (*os.getloadavg(), os.cpu_count() or 0)
+    except OSError:  # pragma: no cover
+        load = "load unknown"
+    lines += ["", "## Throughput (one core, 512x256 8-bit AVI, open fold, 200 frames, best of 3)", "",
+              f"Machine: {load} at the end of the run.", "",
               f"* decode only (baseline): {decode_fps:.0f} frames/s",
               f"* full tracking (after decoding): {track_fps:.0f} frames/s",
               f"* decode + tracking: {total_fps:.0f} frames/s", "",

@@ -103,9 +103,13 @@ def _dataset_summary(ex: pd.DataFrame, comps: dict) -> pd.DataFrame:
                    ("area_over_l_ec2", "A / l_ec^2")):
         lo, hi = rng(c)
         rows.append({"quantity": lab, "min": lo, "max": hi})
-    for st in ("open", "encapsulated"):
-        n = int((ex["final_state_observed"] == st).sum()) if "final_state_observed" in ex else 0
-        rows.append({"quantity": f"observed {st}", "min": n, "max": n})
+    for col, lab in (("final_state_observed", "observed (tracker's rule)"),
+                     ("final_state_observed_sim_rule", "observed (simulator's rule)"),
+                     ("final_state_predicted", "predicted")):
+        if col in ex:
+            for st in ("open", "encapsulated"):
+                n = int((ex[col] == st).sum())
+                rows.append({"quantity": f"{lab}: {st}", "min": n, "max": n})
     return pd.DataFrame(rows)
 
 

@@ -18,9 +18,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy import ndimage
 from scipy.spatial import cKDTree
-from skimage.measure import find_contours
 
 from pipeline.track.drop import fit_circle_robust
 from pipeline.track.image import sample
@@ -48,59 +46,6 @@ class ContactResult:
     circle: tuple | None
     centroid: tuple | None
     method: str
-
-
-def drop_outline(feature: np.ndarray, level: float, box: tuple[int, int, int, int],
-                 seed: tuple[float, float] | None = None):
-    """Sub-pixel outline of the dark region around ``seed`` inside a box.
-
-    Parameters
-    ----------
-    feature : ndarray, shape (H, W), float32
-    level : float
-        Iso-level (half the drop's rim level).
-    box : (y0, y1, x0, x1)
-        Region of interest, pixel indices.
-    seed : (x, y), optional
-        A point inside the drop: only the connected region containing it
-        (or nearest to it) is traced.
-
-    Returns
-    -------
-    points : ndarray, shape (n, 2), (x, y) px
-    mask : ndarray, shape (y1-y0, x1-x0), bool
-        The traced region, holes filled.
-    """
-    y0, y1, x0, x1 = box
-    roi = feature[y0:y1, x0:x1]
-    mask = roi > level
-    lab, n = ndimage.label(mask)
-    if n == 0:
-        return np.empty((0, 2)), mask
-    if seed is not None:
-        sx, sy = int(round(seed[0])) - x0, int(round(seed[1])) - y0
-        keep = 0
-        if 0 <= sy < roi.shape[0] and 0 <= sx < roi.shape[1]:
-            keep = lab[sy, sx]
-        if keep == 0:
-            sizes = ndimage.sum(mask, lab, index=np.arange(1, n + 1))
-            keep = int(np.argmax(sizes)) + 1
-    else:
-        sizes = ndimage.sum(mask, lab, index=np.arange(1, n + 1))
-        keep = int(np.argmax(sizes)) + 1
-    region = lab == keep
-    filled = ndimage.binary_fill_holes(region)
-    holes = filled & ~region
-    work = np.where(region | ndimage.binary_dilation(holes, iterations=1) & filled, roi, 0.0)
-    work = np.where(holes, max(float(level) * 2, 1.0), work)
-    # pad so contours close at the box edges
-    padded = np.pad(work, 1, constant_values=0.0)
-    cs = find_contours(padded, level)
-    if not cs:
-        return np.empty((0, 2)), filled
-    pts = np.vstack(cs)
-    # (row, col) -> (x, y) in the full image
-    return np.column_stack([pts[:, 1] - 1 + x0, pts[:, 0] - 1 + y0]), filled
 
 
 def outline_rays(feature: np.ndarray, seed: tuple[float, float], radius: float, level: float,
@@ -188,7 +133,8 @@ def project(points: np.ndarray, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
 
 def circle_face_crossings(circle: tuple[float, float, float], nodes: np.ndarray, half: float,
-                          s_mid: float, prev: tuple[float, float] | None = None) -> tuple[float, float] | None:
+                          s_mid: float, prev: tuple[float, float] | None = None,
+                          max_jump: float | None = None) -> tuple[float, float] | None:
     """Arc lengths where a circle crosses the wet face, on either side of ``s_mid``.
 
     Parameters
@@ -203,6 +149,9 @@ def circle_face_crossings(circle: tuple[float, float, float], nodes: np.ndarray,
     prev : (s_left, s_right), optional
         The previous frame's contact lines: the crossings nearest to them are
         taken (continuity).  Without it, the crossings nearest to ``s_mid``.
+    max_jump : float, optional
+        Largest move from ``prev`` accepted (px); a farther crossing holds the
+        contact line at ``prev``.
 
     Returns
     -------
@@ -225,7 +174,15 @@ def circle_face_crossings(circle: tuple[float, float, float], nodes: np.ndarray,
         return None
     if prev is None:
         return float(left.max()), float(right.min())
-    return float(left[np.argmin(np.abs(left - prev[0]))]), float(right[np.argmin(np.abs(right - prev[1]))])
+    sl = float(left[np.argmin(np.abs(left - prev[0]))])
+    sr = float(right[np.argmin(np.abs(right - prev[1]))])
+    if max_jump is not None:
+        # contact lines move continuously: a crossing far from the last one is another
+        # part of the strip meeting the circle (the crossing at the contact line has gone
+        # tangent); the contact line is then held
+        sl = sl if abs(sl - prev[0]) <= max_jump else float(prev[0])
+        sr = sr if abs(sr - prev[1]) <= max_jump else float(prev[1])
+    return sl, sr
 
 
 def run_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, level: float,
@@ -283,7 +240,8 @@ def run_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, level: flo
 
 def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_level: float,
                      s_mid: float, seed: tuple[float, float], radius: float, offsets: tuple,
-                     outlier_sigma: float = 3.0, prev: tuple[float, float] | None = None) -> ContactResult | None:
+                     outlier_sigma: float = 3.0, prev: tuple[float, float] | None = None,
+                     max_jump: float | None = None) -> ContactResult | None:
     """Contact lines of one frame after impact.
 
     Parameters
@@ -305,6 +263,8 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
         Probe offsets for the fallback method, px.
     prev : (s_left, s_right), optional
         The previous frame's contact lines (continuity).
+    max_jump : float, optional
+        Largest frame-to-frame move of a contact line accepted, px.
 
     Returns
     -------
@@ -325,7 +285,7 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
         rms = float(np.sqrt(np.mean(res ** 2)))
         if np.isfinite(cr) and cr < 20 * radius and rms < 0.5 + 0.02 * radius:
             circle = (cx, cy, cr)
-            cr_pair = circle_face_crossings(circle, nodes, half, s_mid, prev)
+            cr_pair = circle_face_crossings(circle, nodes, half, s_mid, prev, max_jump)
             if cr_pair is not None:
                 result = ContactResult(cr_pair[0], cr_pair[1], circle, None, "circle")
         # centroid of the drop's outline: the free surface and the wet face
@@ -341,6 +301,10 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
         pair = run_contacts(feature, nodes, half, level, offsets, s_mid)
         if pair is None:
             return None
-        result = ContactResult(pair[0], pair[1], circle, None, "run")
+        sl, sr = pair
+        if prev is not None and max_jump is not None:
+            sl = sl if abs(sl - prev[0]) <= max_jump else float(prev[0])
+            sr = sr if abs(sr - prev[1]) <= max_jump else float(prev[1])
+        result = ContactResult(sl, sr, circle, None, "run")
     result.centroid = centroid
     return result

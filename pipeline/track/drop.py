@@ -264,7 +264,6 @@ def ray_edges(feature: np.ndarray, xc: float, yc: float, r: float, n_rays: int, 
     above = prof >= mid[:, None]
     # crossings between sample j and j+1 where inner is above mid and outer below
     cross = above[:, :-1] & ~above[:, 1:]
-    j = np.arange(radii.size - 1)
     cand_r = radii[:-1] + step * 0.5
     score = np.where(cross, np.abs(cand_r[None, :] - r), np.inf)
     jbest = np.argmin(score, axis=1)
@@ -276,7 +275,6 @@ def ray_edges(feature: np.ndarray, xc: float, yc: float, r: float, n_rays: int, 
     frac = (p0 - mid[ok]) / np.where(p0 - p1 == 0, 1e-9, p0 - p1)
     re = radii[jb] + np.clip(frac, 0, 1) * step
     a = ang[valid][ok]
-    _ = j
     return xc + np.cos(a) * re, yc + np.sin(a) * re, a, float(rim_level), clipped
 
 

@@ -187,5 +187,5 @@ def frame_quality(frame: np.ndarray, full_scale: float) -> tuple[bool, float]:
     sub = frame[::4, ::4]
     sat = float(np.count_nonzero(sub >= full_scale)) / sub.size
     lo, hi = np.percentile(sub, [0.5, 99.5])
-    usable = (hi - lo) > 0.05 * full_scale and sat < 0.5
+    usable = (hi - lo) > 0.05 * full_scale
     return bool(usable), sat

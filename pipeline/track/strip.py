@@ -337,7 +337,7 @@ def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
     strong = colmax > 0.25
     if strong.mean() < min_fraction:
         return None
-    rowscore = np.percentile(np.where(strong[None, :], f, 0), 100 * (1 - 0.5 * strong.mean()), axis=1)
+    rowscore = np.percentile(np.where(strong[None, :], f, 0), 100 * (1 - 0.35 * strong.mean()), axis=1)
     best = float(rowscore.max())
     if best < 0.25:
         return None
@@ -400,7 +400,6 @@ def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
     if (c1 - c0 + 1) < min_fraction * w:
         return None
     yline = float(np.nanmedian(cy[c0:c1 + 1]))
-    y0 = yline
     # fit a straight line to the centre (the strip is flat at rest)
     sel = np.arange(c0, c1 + 1)
     sel = sel[np.isfinite(cy[sel])]
@@ -414,7 +413,6 @@ def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
     m = max(8, int(round(xr - xl)) + 1)
     xs = np.linspace(xl, xr, m)
     nodes = np.column_stack([xs, a * xs + b])
-    _ = y0
     return StripState(nodes=nodes, thickness=thick, level=level, length=float(arc_length(nodes)[-1]),
                       thickness_clean=thick_clean)
 

@@ -289,6 +289,7 @@ def track_frames(frames: Sequence[np.ndarray], fps: float, strip_length_mm: floa
     contact_started = False
     s_mid = None
     prev_contacts = None
+    n_contact = 0
     seed = None
     clipped_frames = []
     lost_strip = []
@@ -372,6 +373,13 @@ def track_frames(frames: Sequence[np.ndarray], fps: float, strip_length_mm: floa
                         t_imp_pred = impact_instant(fit, r_est, face_row, float(falling_t[0]), float(n + 50))
                     continue
                 contact_started = True
+                xs_strip = state.nodes[:, 0]
+                last_c = circ[falling_t[-1]] if falling_t else c
+                if last_c is not None and not (xs_strip.min() - 0.5 * last_c.r <= last_c.x
+                                               <= xs_strip.max() + 0.5 * last_c.r):
+                    raise MeasurementError(f"the drop misses the strip: it comes down at column {last_c.x:.0f} px "
+                                           f"(frame {i}), the strip spans columns {xs_strip.min():.0f}-"
+                                           f"{xs_strip.max():.0f}", source)
                 if len(falling_t) < 3:
                     raise MeasurementError(f"fewer than 3 frames before impact (impact near frame {i})", source)
                 last = circ[falling_t[-1]]
@@ -382,7 +390,9 @@ def track_frames(frames: Sequence[np.ndarray], fps: float, strip_length_mm: floa
             # --- contact phase
             rec_phase[i] = "contact"
             cr = measure_contacts(F, state.nodes, 0.5 * state.thickness, rim if rim else 0.8, s_mid, seed, r_est,
-                                  s.contact_offsets_px, s.outlier_sigma, prev_contacts)
+                                  s.contact_offsets_px, s.outlier_sigma, prev_contacts,
+                                  max_jump=None if n_contact < 3 else max(4.0, 0.25 * r_est))
+            n_contact += 1
             if cr is None:
                 continue
             cont[i] = cr
@@ -433,9 +443,6 @@ def track_frames(frames: Sequence[np.ndarray], fps: float, strip_length_mm: floa
     U = speed_px * to_m_s
     R_mm = R_px * mm_per_px
     weber = liquid_density_kg_m3 * U ** 2 * (R_mm / 1000.0) / surface_tension_n_m
-    x_imp = float(fit.x(t_imp))
-    if x_imp < state.nodes[:, 0].min() - 0 or False:
-        pass
 
     # ---------------------------------------------------------------- tables
     times = np.arange(n) / fps
