@@ -530,10 +530,25 @@ def compute_branches(settings: BranchSettings, seeds: list[tuple[float, np.ndarr
         fwd = continue_branch(model, u, delta, +1.0)
         bwd = continue_branch(model, u, delta, -1.0)
         br = bwd[::-1] + fwd[1:]
-        branches.append(br)
-        if log:
-            log(f"equilibria: branch {len(branches) - 1} from {label} at Delta = {delta:g}: {len(br)} points, "
-                f"Delta in [{min(q.delta for q in br):.3f}, {max(q.delta for q in br):.3f}]")
+        # keep only the parts that no earlier branch already covers (a start may retrace a known branch)
+        new = [not on_branch(branches, q, tol, model.ds) for q in br]
+        pieces, cur = [], []
+        for q, fresh in zip(br, new):
+            if fresh:
+                cur.append(q)
+            else:
+                if len(cur) >= 2:
+                    pieces.append(cur)
+                cur = []
+        if len(cur) >= 2:
+            pieces.append(cur)
+        if not pieces and log:
+            log(f"equilibria: the branch from {label} at Delta = {delta:g} retraces known branches")
+        for piece in pieces:
+            branches.append(piece)
+            if log:
+                log(f"equilibria: branch {len(branches) - 1} from {label} at Delta = {delta:g}: {len(piece)} points, "
+                    f"Delta in [{min(q.delta for q in piece):.3f}, {max(q.delta for q in piece):.3f}]")
 
     add_from(model.reduce(np.zeros(model.n)), lo, "the flat state")
     for d, x in seeds:

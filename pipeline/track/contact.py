@@ -1,17 +1,16 @@
 """Contact lines: where the drop's free surface meets the strip's wet face.
 
-After impact the drop's outline is the half-way iso-contour of the feature
-map (marching squares, sub-pixel) around the drop, with holes (the bright
-refraction spot) filled.  Outline points that lie on the strip's upper side
-and clear of the strip band are the free surface.  A circle is fitted to them
-(the quasi-static drop's interface is a circular arc, physics.md section 4)
-with outlier rejection; the contact lines are the two intersections of that
-circle with the wet face (the centreline offset by h/2 along the normal)
-that bracket the wet zone, as arc lengths along the centreline.  Where the
-circle fit is poor, the contact lines fall back to the ends of the dark run
-just above the face, extrapolated to the face.
+After impact, rays cast from a point inside the drop find its outline at
+sub-pixel precision (scanned from outside, so the bright refraction spot is
+harmless); rays that run into the strip band are dropped, leaving the free
+surface.  A circle is fitted to it (the quasi-static drop's interface is a
+circular arc, physics.md section 4) with outlier rejection; the contact lines
+are the intersections of that circle with the wet face (the centreline offset
+by h/2 along the normal) on either side of the wet zone, as arc lengths along
+the centreline, the ones nearest the previous frame's.  Where the circle fit
+is poor, the contact lines fall back to the ends of the dark run just above
+the face, extrapolated to the face.
 """
-
 from __future__ import annotations
 
 from dataclasses import dataclass

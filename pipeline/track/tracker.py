@@ -22,7 +22,7 @@ from pipeline.track.contact import measure_contacts, project
 from pipeline.track.drop import Circle, fit_drop, rough_drop
 from pipeline.track.image import frame_quality, make_normalizer
 from pipeline.track.settings import TrackSettings
-from pipeline.track.strip import StripState, arc_length, measure_rest, resample, tangents_normals, update_strip
+from pipeline.track.strip import StripState, arc_length, measure_rest, resample, update_strip
 from pipeline.track.trajectory import fit_ballistic, impact_instant
 
 FRAME_COLUMNS = ["frame", "time_s", "phase", "drop_x_mm", "drop_z_mm", "drop_radius_mm", "contact_left_mm",
