@@ -145,6 +145,10 @@ def growth_exponent(n: np.ndarray, y: np.ndarray) -> float:
 
 
 def run_rows(rows=ROWS, log=print) -> tuple[list[dict], dict]:
+    from pipeline.sim.scene import Scene
+    from pipeline.sim.simulate import simulate
+    # warm up the compiled kernels so that the first row's wall time is not compilation
+    simulate(Scene.from_dict(_scene(strip={"segments": 20}, run={"duration": 0.2})))
     results = []
     for row in rows:
         r = run_row(row)

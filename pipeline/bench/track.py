@@ -201,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
                            full_scale=op.full_scale, settings=st)
         dt = time.perf_counter() - t0
         wp.append({"settings": label, "ms_per_frame": 1000 * dt / len(frames), **_errors(sc, op, res, tf, tc, truth)})
-    wpd = pd.DataFrame(wp)
+    wpd = pd.DataFrame(wp).sort_values("ms_per_frame").reset_index(drop=True)
 
     df = pd.DataFrame(rows)
     df.to_csv(out / "track.csv", index=False, float_format="%.5g")

@@ -389,7 +389,7 @@ def continue_branch(model: StripDropEnergy, u0: np.ndarray, delta0: float, direc
         if yp[-1] > s.length:
             yp[-1] = s.length
         yc, ok, J = yp.copy(), False, None
-        for it in range(10):
+        for it in range(30 if model.support else 10):
             uu, dd = yc[:-1], min(yc[-1], s.length)
             try:
                 F = model.gradient(uu, dd)

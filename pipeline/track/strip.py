@@ -313,7 +313,7 @@ def ridge_inside(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray, ha
 
 
 def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
-                 min_fraction: float = 0.15) -> StripState | None:
+                 min_fraction: float = 0.15, thickness_hint: float | None = None) -> StripState | None:
     """Find the flat strip at rest in a feature map.
 
     Parameters
@@ -323,6 +323,9 @@ def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
         Pixels to ignore (the drop).
     min_fraction : float
         The strip must span at least this fraction of the image width.
+    thickness_hint : float, optional
+        Known thickness (px), used when the lower edge cannot be measured
+        against a clean background (dark or shiny support).
 
     Returns
     -------
@@ -388,6 +391,13 @@ def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
     clean = both & (np.maximum(np.abs(out_t), np.abs(out_b)) < 0.15 * level0)
     thick_clean = bool(clean.sum() >= min_fraction * w) and not mirrored
     thick = float(np.median(width[clean if thick_clean else both]))
+    if not thick_clean and thickness_hint is not None:
+        # the lower edge is against a dark or shiny support: the known thickness
+        # places the centre from the (clean) upper edge
+        thick = float(thickness_hint)
+        topok = np.isfinite(top) & present
+        bot = np.where(topok, top - thick, np.nan)
+        both = topok
     level = float(np.median(core[both]))
     cy = np.where(both, y_guess - 0.5 * (top + bot), np.nan)
     # the strip's extent: the longest run of columns where the line is present
@@ -576,11 +586,15 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         nodes = nodes + delta[:, None] * q
         if floor is not None:
             nodes[:, 1] = np.minimum(nodes[:, 1], floor[0] * nodes[:, 0] + floor[1])
-        el, er = find_ends(feature, nodes, state.level, search)
-        el, er = float(np.clip(el, -search, search)), float(np.clip(er, -search, search))
-        t, _ = tangents_normals(nodes)
-        chain = np.vstack([nodes[0] - el * t[0], nodes[1:-1], nodes[-1] + er * t[-1]])
-        nodes = resample(chain, m)
+        for _chase in range(3):
+            # an end that moved by the whole search range is chased further
+            el, er = find_ends(feature, nodes, state.level, search)
+            el, er = float(np.clip(el, -search, search)), float(np.clip(er, -search, search))
+            t, _ = tangents_normals(nodes)
+            chain = np.vstack([nodes[0] - el * t[0], nodes[1:-1], nodes[-1] + er * t[-1]])
+            nodes = resample(chain, m)
+            if max(abs(el), abs(er)) < 0.9 * search:
+                break
         if floor is not None:
             nodes[:, 1] = np.minimum(nodes[:, 1], floor[0] * nodes[:, 0] + floor[1])
     length = float(arc_length(nodes)[-1])

@@ -61,6 +61,7 @@ class _Meta:
     fps: float | None
     mm_per_px: float | None
     strip_length_mm: float | None
+    strip_thickness_mm: float | None = None
     gravity_m_s2: float = 9.81
     liquid_density_kg_m3: float = 998.0
     surface_tension_n_m: float = 0.072
@@ -77,6 +78,7 @@ def _meta_values(meta: Any) -> _Meta:
         return float(v)
 
     return _Meta(fps=get("fps"), mm_per_px=get("mm_per_px"), strip_length_mm=get("strip_length_mm"),
+                 strip_thickness_mm=get("strip_thickness_mm"),
                  gravity_m_s2=get("gravity_m_s2", 9.81), liquid_density_kg_m3=get("liquid_density_kg_m3", 998.0),
                  surface_tension_n_m=get("surface_tension_n_m", 0.072),
                  warnings=list(getattr(meta, "warnings", []) or []) if not isinstance(meta, dict) else [])
@@ -118,7 +120,8 @@ def track_recording(video_path: str | os.PathLike, meta: Any = None, settings: T
     if meta is None or isinstance(meta, (str, os.PathLike)):
         meta = load_metadata(video_path, meta_path=meta, overrides=overrides)
     elif overrides:
-        base = {k: getattr(meta, k, None) for k in ("fps", "mm_per_px", "strip_length_mm", "gravity_m_s2",
+        base = {k: getattr(meta, k, None) for k in ("fps", "mm_per_px", "strip_length_mm", "strip_thickness_mm",
+                                                     "gravity_m_s2",
                                                      "liquid_density_kg_m3", "surface_tension_n_m")} \
             if not isinstance(meta, dict) else dict(meta)
         base.update({k: v for k, v in overrides.items() if v is not None})
@@ -146,7 +149,8 @@ def track_recording(video_path: str | os.PathLike, meta: Any = None, settings: T
     try:
         return track_frames(frames, fps=m.fps, strip_length_mm=m.strip_length_mm, mm_per_px=m.mm_per_px,
                             gravity_m_s2=m.gravity_m_s2, liquid_density_kg_m3=m.liquid_density_kg_m3,
-                            surface_tension_n_m=m.surface_tension_n_m, full_scale=full_scale, settings=settings,
+                            surface_tension_n_m=m.surface_tension_n_m, strip_thickness_mm=m.strip_thickness_mm,
+                            full_scale=full_scale, settings=settings,
                             source=src, progress=progress, warnings=warnings)
     except MeasurementError as exc:
         if declared > len(frames):
@@ -168,6 +172,7 @@ def _full_scale(frame: np.ndarray) -> float:
 def track_frames(frames: Sequence[np.ndarray], fps: float, strip_length_mm: float | None,
                  mm_per_px: float | None = None, gravity_m_s2: float = 9.81,
                  liquid_density_kg_m3: float = 998.0, surface_tension_n_m: float = 0.072,
+                 strip_thickness_mm: float | None = None,
                  full_scale: float | None = None, settings: TrackSettings = TrackSettings(),
                  source: str = "frames", progress: bool = False, warnings: list | None = None) -> TrackResult:
     """Track a drop impact in a sequence of frames.
@@ -184,6 +189,9 @@ def track_frames(frames: Sequence[np.ndarray], fps: float, strip_length_mm: floa
         Scale; None: derived from L and the flat strip in the first frame.
     gravity_m_s2, liquid_density_kg_m3, surface_tension_n_m : float
         Physical constants (the ballistic fit, the Weber number).
+    strip_thickness_mm : float, optional
+        Known thickness h (reported beside the measured one; the tracker
+        uses the measured apparent thickness).
     full_scale : float, optional
         Largest raw value; default from the dtype.
     settings : TrackSettings
@@ -415,8 +423,9 @@ def track_frames(frames: Sequence[np.ndarray], fps: float, strip_length_mm: floa
         raise MeasurementError("the drop never meets the strip (it misses it, or the recording ends before "
                                f"impact; last drop seen in frame {max(falling_t) if falling_t else 'none'})",
                                source)
-    ft = np.array(falling_t)
     good = [k for k in falling_t if not circ[k].clipped]
+    # the trajectory from whole circles where there are enough of them
+    ft = np.array(good if len(good) >= 4 else falling_t)
     if len(good) < 3:
         good = list(falling_t)
         if clipped_frames:
@@ -533,6 +542,7 @@ def track_frames(frames: Sequence[np.ndarray], fps: float, strip_length_mm: floa
         "trajectory_rms_px": fit.rms,
         "frames_before_impact": int(ft.size),
         "strip_thickness_px": state.thickness,
+        "strip_thickness_given_px": (strip_thickness_mm / mm_per_px) if strip_thickness_mm else None,
         "strip_stretch_median": stretch_med,
         "strip_stretch_max": stretch_max,
         "encapsulation_angle_deg": angle,
@@ -542,13 +552,15 @@ def track_frames(frames: Sequence[np.ndarray], fps: float, strip_length_mm: floa
 
 
 def _first_maximum(delta: np.ndarray, window: int) -> tuple[int, float]:
-    """First local maximum of the smoothed spreading Delta(t).
+    """First local maximum of the spreading Delta(t) (the fast inertial phase).
 
-    Delta is smoothed by a running median of ``window`` frames.  The first frame
-    whose smoothed value is the largest within ``window`` frames on either
-    side (and not exceeded later within the fast phase) is the maximum of the
-    inertial spreading; a Delta that only grows gives its plateau (largest)
-    value.  Returns (frame index, value in the units of ``delta``).
+    Delta is smoothed by a running median of ``window`` frames to locate the
+    peak: the first frame whose smoothed value is the largest within
+    ``window`` frames on either side, unless Delta keeps rising afterwards by
+    more than 0.2 % (a plateau creeping up); a Delta that only grows gives
+    its largest value.  The peak's value is the mean of the two largest raw
+    values within two frames of it (a running median flattens a sharp peak).
+    Returns (frame index, value in the units of ``delta``).
     """
     idx = np.nonzero(np.isfinite(delta))[0]
     d = delta[idx]
@@ -556,15 +568,18 @@ def _first_maximum(delta: np.ndarray, window: int) -> tuple[int, float]:
     half = window // 2
     sm = np.array([np.median(d[max(0, j - half):j + half + 1]) for j in range(k)])
     tol = 0.002 * np.nanmax(sm) if k else 0.0
+    jpk = int(np.argmax(sm))
     for j in range(k):
         lo, hi = max(0, j - window), min(k, j + window + 1)
-        if sm[j] >= sm[lo:hi].max() and (hi < k or j == k - 1):
-            # must be followed by a real decrease (not a plateau that keeps rising)
+        if sm[j] >= sm[lo:hi].max():
             if hi < k and sm[hi:].max() > sm[j] + tol and sm[j + 1:hi].min() > sm[j] - tol:
                 continue
-            return int(idx[j]), float(sm[j])
-    j = int(np.argmax(sm))
-    return int(idx[j]), float(sm[j])
+            jpk = j
+            break
+    near = np.sort(d[max(0, jpk - 2):jpk + 3])[::-1]
+    value = float(near[:2].mean()) if near.size >= 2 else float(d[jpk])
+    jraw = max(0, jpk - 2) + int(np.argmax(d[max(0, jpk - 2):jpk + 3]))
+    return int(idx[jraw]), value
 
 
 def _final_state(cont, strip_nodes, n_last: int, threshold_deg: float) -> tuple[str, float]:
