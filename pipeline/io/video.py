@@ -61,6 +61,9 @@ class VideoRecording(BaseRecording):
     def __init__(self, path: str | os.PathLike, cache_size: int = 8, seek: str = "auto"):
         super().__init__(path)
         import cv2
+        # OpenCV's own log lines ("can't be used to capture by name") duplicate
+        # the InputError raised below; keep stderr to our one-line messages.
+        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
         if seek not in ("auto", "always", "never"):
             raise ParameterError(f"seek must be 'auto', 'always' or 'never', got {seek!r}")
         self._cv2 = cv2
