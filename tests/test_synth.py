@@ -250,6 +250,23 @@ def test_flat_strip_rests_on_the_support():
     assert frac.sum() == pytest.approx(sc.height_px - r.y_support - 0.5, abs=0.02)
 
 
+@pytest.mark.parametrize("support", ["dark", "reflective"])
+def test_strip_meets_its_support_with_no_seam(support):
+    """Strip and support share an edge: the pixel across it holds strip and support only, no background."""
+    sc = Scenario(strip_row_px=150.4)          # support surface at row 152.4: pixel 152 is split 0.9 / 0.1
+    op = CLEAN.replace(support=support)
+    r = Renderer(sc, op)
+    col = r.levels(0)[:, 256]                  # under the strip, away from the drop
+    y_s = r.y_support
+    i = int(np.floor(y_s + 0.5))
+    c_strip = y_s - (i - 0.5)                  # the part of pixel i above the surface: the strip
+    below = op.support_level if support == "dark" else op.reflectivity * op.strip_level
+    assert col[i] == pytest.approx(c_strip * op.strip_level + (1 - c_strip) * below, abs=1e-9)
+    # between the strip's upper edge and the support band: nothing as light as the background
+    top = int(np.ceil(y_s - sc.strip_thickness_mm / sc.mm_per_px + 0.5))
+    assert col[top:i + 3].max() < 0.5 * op.background_level
+
+
 def test_noise_level_matches_request_on_flat_patches():
     sc = Scenario(n_frames=4, impact_frame=1.0)
     for depth in (8, 12, 16):

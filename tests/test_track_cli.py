@@ -40,6 +40,10 @@ def test_cli_writes_the_contract(recording, tmp_path, capsys):
     assert abs(summary["drop_radius_mm"] / truth["drop_radius_mm"] - 1) < 0.002
     assert abs(summary["impact_velocity_m_s"] / truth["impact_velocity_m_s"] - 1) < 0.005
     assert summary["final_state"] == truth["final_state"]
+    assert 0.0 <= summary["encapsulation"] < 0.75
+    # the pixel origin of the mm coordinates (for overlays): the strip's left end in the first frame
+    assert np.hypot(*np.subtract(summary["origin_px"], truth["origin_px"])) < 0.3
+    assert "rows down" in summary["image_axes"]
     assert "R = " in capsys.readouterr().out
 
 

@@ -80,17 +80,63 @@ def test_centreline_every_frame_and_length(tracked):
     assert res.summary["final_state"] == truth["final_state"]
 
 
-def test_final_state_encapsulated_and_drop_measured():
-    """Encapsulating fold (the strip closes over the drop): final state, R and U still right."""
-    sc = Scenario(n_frames=60, fold="encapsulated", fold_start_s=0.5e-3, fold_duration_s=2.5e-3)
-    op = Optics()
+def _encapsulation_truth(sc) -> list[float]:
+    """The shared measure (pipeline.geometry) on the ground truth of the last 3 frames: the wet part of
+    the true centreline between the true contact lines, around the true liquid centroid."""
+    from pipeline.geometry import encapsulation_of, wet_polyline
+
+    tf, tc = truth_frames(sc), truth_centerline(sc)
+    out = []
+    for k in sorted(tf.frame)[-3:]:
+        r = tf[tf.frame == k].iloc[0]
+        c = tc[tc.frame == k]
+        wet = wet_polyline(c[["x_mm", "z_mm"]].to_numpy(), r.contact_left_mm, r.contact_right_mm,
+                           s_nodes=c.s_mm.to_numpy())
+        out.append(encapsulation_of(wet, (r.liquid_x_mm, r.liquid_z_mm)))
+    return out
+
+
+@pytest.mark.parametrize("fold", ["none", "open", "encapsulated"])
+def test_final_state_by_the_shared_rule(fold):
+    """Flat, open fold, and the fold whose dry arms close over the drop: the tracker's state and
+    encapsulation (the simulator's measure, docs/track.md) match the ones computed on the truth.
+
+    The synthetic "encapsulated" fold closes the strip's dry arms over the drop while the wet zone stays
+    at the bottom: by the shared rule (the wet strip's wrap) it is open."""
+    from pipeline.geometry import classify
+
+    kw = dict(n_frames=50) if fold == "none" else dict(n_frames=60, fold=fold, fold_start_s=0.5e-3,
+                                                       fold_duration_s=2.5e-3)
+    sc, op = Scenario(**kw), Optics()
     frames = list(render_frames(sc, op, seed=5))
     res = track_frames(frames, fps=sc.fps, strip_length_mm=sc.strip_length_mm, mm_per_px=sc.mm_per_px,
                        full_scale=op.full_scale)
-    truth = truth_summary(sc, truth_frames(sc), op)
-    assert truth["final_state"] == "encapsulated"
-    assert res.summary["final_state"] == "encapsulated"
-    assert res.summary["encapsulation_angle_deg"] > 330
-    assert abs(res.summary["drop_radius_mm"] / truth["drop_radius_mm"] - 1) < 0.002
-    assert abs(res.summary["impact_velocity_m_s"] / truth["impact_velocity_m_s"] - 1) < 0.005
-    assert abs(res.summary["spreading_max_mm"] / truth["spreading_max_mm"] - 1) < 0.01
+    e_true = float(np.median(_encapsulation_truth(sc)))
+    s = res.summary
+    assert s["final_state"] == classify(e_true) == "open"
+    if fold != "encapsulated":
+        # (for the closing fold the arms in front of the drop's silhouette spoil the tracked centreline and
+        # the free-surface circle there, docs/track.md limits: only the state is checked)
+        assert abs(s["encapsulation"] - e_true) < 0.03, (s["encapsulation"], e_true)
+    assert len(s["origin_px"]) == 2
+    if fold == "encapsulated":
+        truth = truth_summary(sc, truth_frames(sc), op)
+        assert abs(s["drop_radius_mm"] / truth["drop_radius_mm"] - 1) < 0.002
+        assert abs(s["impact_velocity_m_s"] / truth["impact_velocity_m_s"] - 1) < 0.005
+        assert abs(s["spreading_max_mm"] / truth["spreading_max_mm"] - 1) < 0.01
+
+
+@pytest.mark.parametrize("rid", ["r16_fast", "r16_mid"])
+def test_demo_final_state_and_encapsulation(rid):
+    """Demo recordings (simulated histories): the tracker's state and encapsulation are the simulator's
+    on the true shape (data/demo/truth.json), the encapsulation within 0.07."""
+    import json
+    from pathlib import Path
+
+    from pipeline.track import track_recording
+
+    demo = Path(__file__).resolve().parents[1] / "data" / "demo"
+    truth = json.loads((demo / "truth.json").read_text())["recordings"][rid]
+    res = track_recording(demo / f"{rid}.avi")
+    assert res.summary["final_state"] == truth["final_state_true"]
+    assert abs(res.summary["encapsulation"] - truth["encapsulation_true"]) < 0.07

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from scipy.spatial import cKDTree
 
 from pipeline.track import artificial as art
@@ -67,3 +68,18 @@ def test_tracking_through_a_fold_with_the_drop_attached():
         d, _ = cKDTree(fine).query(st.nodes)
         assert np.sqrt(np.mean(d ** 2)) < 0.5
     assert worst < 0.5
+
+
+def test_rest_on_a_shiny_support_with_the_known_thickness():
+    """Strip and its mirror image form one band 2 h thick: with h known, the strip is its upper half."""
+    from pipeline.synth import Optics, Scenario
+    from pipeline.synth.render import Renderer
+    sc = Scenario(strip_row_px=170.3)
+    op = Optics(support="reflective", noise=0.02)
+    img = Renderer(sc, op, seed=2).frame(0)
+    f = make_normalizer(img, op.full_scale, feature_px=0.6 * min(img.shape))(img)
+    h = sc.strip_thickness_mm / sc.mm_per_px
+    st = measure_rest(f, thickness_hint=h)
+    assert st is not None and st.thickness == pytest.approx(h)
+    assert np.all(np.abs(st.nodes[:, 1] - sc.origin_px[1]) < 0.15)
+    assert abs(st.nodes[0, 0] - sc.origin_px[0]) < 0.3

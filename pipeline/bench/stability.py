@@ -4,7 +4,9 @@ Each row of :data:`ROWS` is a scene (the TOML layout of contracts.md) and
 the rules it must satisfy.  A row is *ok* when the run completes with
 bounded constraint error (< ``MAX_CONSTRAINT``), bounded energy drift where
 the energy is conserved (< ``MAX_DRIFT``), finite positions and no passage
-of the strip through itself in any output frame; or when the scene is
+of the strip through itself in any output frame, no rise of the energy
+between output frames in a dissipative scene (< ``MAX_DRIFT`` relative) and,
+for the wound soft strip, at least ``min_turns`` turns in every frame; or when the scene is
 refused when built, with a :class:`pipeline.errors.PipelineError` (outcome
 *refused*).  Anything else (a SimulationError mid-run, another exception, a
 violated bound) is recorded as it happened.
@@ -42,6 +44,73 @@ def _scene(**parts) -> dict:
     return d
 
 
+SCENES = Path(__file__).resolve().parents[2] / "data" / "scenes"
+
+
+def _scene_file(name: str):
+    from pipeline.sim.scene import Scene
+    return Scene.from_toml(SCENES / name)
+
+
+WOUND_NAME = "soft strip L/l_ec = 20 (wraps many times; self-contact must hold)"
+
+
+def wound_initial_shape(length: float = 20.0, segments: int = 200, inner_radius: float = 0.8,
+                        gap: float = 0.1) -> np.ndarray:
+    """A strip rolled into a spiral from its left end: nodes (segments+1, 2), exact segment lengths.
+
+    The radius grows by ``gap`` per turn, r(s)^2 = inner_radius^2 + gap s / pi (curvature
+    1 / r(s)); L = 20, inner radius 0.8, gap 0.1 give 3.3 turns.
+    """
+    ds = length / segments
+    s = (np.arange(segments) + 0.5) * ds
+    r = np.sqrt(inner_radius ** 2 + gap * s / math.pi)
+    th = np.cumsum(ds / r) - 0.5 * ds / r
+    return np.vstack([[0.0, 0.0], np.cumsum(ds * np.column_stack([np.cos(th), np.sin(th)]), axis=0)])
+
+
+def wound_scene(length: float = 20.0, segments: int = 200, inner_radius: float = 0.8, gap: float = 0.1,
+                drag: float = 0.3, duration: float = 10.0, n_output: int = 201, tolerance: float = 1e-4,
+                wet_fraction: float = 0.97, cap_angle: float = 0.3):
+    """The soft strip wound several turns around a drop, released at rest.
+
+    The strip (L/l_ec = ``length``) starts rolled into a spiral (:func:`wound_initial_shape`);
+    the drop wets the inner turn (S1 = 0, Delta = ``wet_fraction`` of the inner circumference,
+    rounded to whole segments), its area is the area enclosed by the inner turn plus a cap of
+    angle ``cap_angle`` on the chord, so the liquid starts close to its cap shape.  The outer,
+    dry turns press on the inner ones as the roll springs open: multi-layer self-contact
+    while the strip unwinds under the drag.
+    """
+    from pipeline.errors import ParameterError
+    from pipeline.sim.drop import cap_area_ratio, drop_geometry
+    from pipeline.sim.scene import Drop, Forces, Run, Scene, Strip
+    ds = length / segments
+    if not gap > 0.5 * ds:
+        raise ParameterError(f"wound scene: the gap between turns ({gap:g}) must exceed the self-contact "
+                             f"distance ds/2 = {0.5 * ds:g}")
+    x0 = wound_initial_shape(length, segments, inner_radius, gap)
+    delta = round(wet_fraction * 2 * math.pi * inner_radius / ds) * ds
+    g = drop_geometry(x0, 0.0, delta, 1.0, ds=ds)
+    area = g.A0 + g.c ** 2 * float(cap_area_ratio(cap_angle))
+    return Scene(strip=Strip(length, segments), drop=Drop(area, delta, 0.5 * delta), forces=Forces(drag=drag),
+                 run=Run(duration, tolerance=tolerance, n_output=n_output), initial_x=x0,
+                 name=f"soft strip L={length:g} wound, N={segments}")
+
+
+def turns(q: np.ndarray) -> float:
+    """Total turning angle of the strip / (2 pi): tangent angle of the last segment minus the first's,
+    unwrapped along the strip.  q: (N+1, 2)."""
+    e = np.diff(np.asarray(q, float), axis=0)
+    th = np.unwrap(np.arctan2(e[:, 1], e[:, 0]))
+    return float((th[-1] - th[0]) / (2 * math.pi))
+
+
+def winding(q: np.ndarray, center: np.ndarray) -> float:
+    """Angle swept by the whole strip around ``center`` / (2 pi) (signed)."""
+    from pipeline.sim.forces import angle_swept
+    return angle_swept(np.asarray(q, float), np.asarray(center, float)) / (2 * math.pi)
+
+
 #: the rows: name, scene dict, what is checked, and whether it is cheap (tests run the cheap ones)
 ROWS = [
     dict(name="fig5 N=100", scene=_scene(), resolution=100, cheap=False),
@@ -57,6 +126,10 @@ ROWS = [
     dict(name="soft strip L=20 wrapping (Delta=19, drag 0.1)",
          scene=_scene(strip={"length": 20.0, "segments": 200}, drop={"area": 1.5, "spreading": 19.0},
                       forces={"drag": 0.1}, run={"duration": 20.0}), cheap=False),
+    dict(name="soft strip L=20, drop at one end from rest (data/scenes/soft_strip_wrap.toml)",
+         build=lambda: _scene_file("soft_strip_wrap.toml"), cheap=False),
+    dict(name=WOUND_NAME, build=lambda: wound_scene(), cheap=False, min_turns=2.0),
+    dict(name=WOUND_NAME + ", N=400", build=lambda: wound_scene(segments=400), cheap=False, min_turns=2.0),
     dict(name="Delta -> 0 (1e-3)", scene=_scene(strip={"segments": 40}, drop={"spreading": 1e-3}), cheap=True),
     dict(name="Delta = L (all wet)", scene=_scene(strip={"segments": 40}, drop={"spreading": 4.6}), cheap=True),
     dict(name="Delta = L - 1e-3", scene=_scene(strip={"segments": 40}, drop={"spreading": 4.6 - 1e-3}),
@@ -92,9 +165,10 @@ def run_row(row: dict) -> dict:
     from pipeline.sim.scene import Scene
     from pipeline.sim.simulate import simulate
     out = dict(name=row["name"], outcome="", steps=None, wall_s=None, max_constraint_error=None,
-               energy_drift=None, crossings=None, final_state=None, note="")
+               energy_drift=None, energy_gain=None, crossings=None, final_state=None, turns_start=None,
+               turns_min=None, turns_max=None, turns_end=None, winding_end=None, note="")
     try:
-        scene = Scene.from_dict(row["scene"], name=row["name"])
+        scene = row["build"]() if "build" in row else Scene.from_dict(row["scene"], name=row["name"])
     except PipelineError as exc:
         out["outcome"] = "refused"
         out["note"] = str(exc)
@@ -114,6 +188,17 @@ def run_row(row: dict) -> dict:
     out.update(steps=int(res.steps), wall_s=float(res.wall_time_s), max_constraint_error=float(res.max_constraint_error),
                energy_drift=None if res.energy_drift is None else float(res.energy_drift),
                final_state=res.final_state, crossings=_crossing_frames(x))
+    tn = np.array([turns(f) for f in x])
+    out.update(turns_start=float(tn[0]), turns_min=float(np.min(np.abs(tn))), turns_max=float(np.max(np.abs(tn))),
+               turns_end=float(tn[-1]))
+    if scene.drop is not None:
+        from pipeline.sim.drop import liquid_centroid
+        s1, s2 = scene.wet_zone()
+        try:
+            out["winding_end"] = winding(x[-1], liquid_centroid(x[-1], s1, s2, scene.drop.area,
+                                                                 ds=scene.strip.ds))
+        except (PipelineError, ValueError, FloatingPointError):   # no cap fits the final frame
+            out["winding_end"] = math.nan
     problems = []
     if not res.completed:
         problems.append("run did not complete")
@@ -123,6 +208,13 @@ def run_row(row: dict) -> dict:
         problems.append(f"constraint error {res.max_constraint_error:.2e} >= {MAX_CONSTRAINT:g}")
     if row.get("conserves") and (res.energy_drift is None or not abs(res.energy_drift) < MAX_DRIFT):
         problems.append(f"energy drift {res.energy_drift} not below {MAX_DRIFT:g}")
+    E = np.asarray(res.energy, float)
+    gain = float(np.max(np.diff(E))) / max(1.0, abs(E[0])) if E.size > 1 else 0.0
+    out["energy_gain"] = gain
+    if res.energy_drift is None and not gain <= MAX_DRIFT:
+        problems.append(f"energy rose by {gain:.2e} (relative) between output frames")
+    if row.get("min_turns") and not out["turns_min"] >= row["min_turns"]:
+        problems.append(f"unwound to {out['turns_min']:.2f} turns (< {row['min_turns']})")
     if out["crossings"]:
         problems.append(f"strip crosses itself in {out['crossings']} output frames")
     if row.get("expect") == "refused":
@@ -152,7 +244,8 @@ def run_rows(rows=ROWS, log=print) -> tuple[list[dict], dict]:
     results = []
     for row in rows:
         r = run_row(row)
-        r["segments"] = row["scene"].get("strip", {}).get("segments")
+        r["segments"] = (row["scene"].get("strip", {}).get("segments") if "scene" in row
+                         else None)
         results.append(r)
         log(f"  {r['name']:32s} {r['outcome']:9s} steps={r['steps']} wall={r['wall_s']} "
             f"cerr={r['max_constraint_error']} drift={r['energy_drift']} {r['note'][:120]}")
@@ -171,13 +264,20 @@ def _markdown(results, fits) -> str:
              f"A row is ok when it completes with constraint error < {MAX_CONSTRAINT:g}, energy drift < "
              f"{MAX_DRIFT:g} where conserved, finite positions and no self-crossing in any output frame, "
              "or when the scene is refused when built with a clear message.", "",
-             "| scene | outcome | steps | wall (s) | max constraint error | energy drift | final state | note |",
-             "|---|---|---|---|---|---|---|---|"]
-    f = lambda v, fmt: "" if v is None else format(v, fmt)
+             "`turns`: total turning angle of the strip / 2 pi at t = 0, its smallest and largest |value| over "
+             "the output frames, and at the end; `winding`: angle swept by the whole strip around the liquid's "
+             "centroid / 2 pi at the end.", "",
+             "| scene | outcome | steps | wall (s) | max constraint error | energy drift | final state | "
+             "turns start / min / max / end | winding | note |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    f = lambda v, fmt: "" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, fmt)
     for r in results:
+        tcol = "" if r.get("turns_start") is None else \
+            f"{r['turns_start']:.2f} / {r['turns_min']:.2f} / {r['turns_max']:.2f} / {r['turns_end']:.2f}"
         lines.append(f"| {r['name']} | {r['outcome']} | {f(r['steps'], 'd')} | {f(r['wall_s'], '.3g')} | "
                      f"{f(r['max_constraint_error'], '.2e')} | {f(r['energy_drift'], '.2e')} | "
-                     f"{r['final_state'] or ''} | {r['note'].replace('|', '/')[:200]} |")
+                     f"{r['final_state'] or ''} | {tcol} | {f(r.get('winding_end'), '.2f')} | "
+                     f"{r['note'].replace('|', '/')[:200]} |")
     if fits:
         lines += ["", f"Growth with N over N = {fits['n_range'][0]}..{fits['n_range'][1]} (figure-5 scene): "
                       f"wall time ~ N^{fits['wall_exponent']:.2f}, steps ~ N^{fits['steps_exponent']:.2f} "

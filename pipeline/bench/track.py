@@ -36,6 +36,72 @@ SCENARIOS = {
 }
 
 
+#: the tracker's targets (docs/track.md): |error| below these
+TARGETS = {"R_err_pct": 0.2, "U_err_pct": 0.5, "t_impact_err_frames": 0.3, "contact_rms_px": 1.0,
+           "spreading_max_err_pct": 1.0, "centerline_worst_rms_px": 0.5, "length_err_pct": 1.0}
+
+#: base of the robustness grid: a small, short recording (fast), fold over 2.5 ms
+GRID_BASE = dict(n_frames=44, width_px=384, height_px=192, strip_length_mm=6.0, drop_radius_mm=0.7,
+                 spreading_max_mm=1.8, impact_frame=8.37, fold_start_s=0.4e-3, fold_duration_s=2.4e-3)
+GRID_PRESETS = {"flat": dict(fold="none"), "fold-open": dict(fold="open"),
+                "fold-encapsulated": dict(fold="encapsulated", spreading_max_mm=4.4, spreading_relax=0.0)}
+
+#: the conditions, one at a time off the base (name -> (scenario changes, optics changes))
+GRID_CONDITIONS = {
+    "backlit": ({}, {}),
+    "frontlit": ({}, dict(lighting="frontlit")),
+    "reflective support": ({}, dict(support="reflective")),
+    "no support": ({}, dict(support="none")),
+    "noise 4 %": ({}, dict(noise=0.04)),
+    "defocus 1.5 px + exposure 0.8": ({}, dict(defocus_px=1.5, exposure=0.8)),
+    "dust 10": ({}, dict(dust=10)),
+    "vignetting 0.4": ({}, dict(vignetting=0.4)),
+    "jpeg 70": ({}, dict(jpeg_quality=70)),
+    "reflective + dust + vignetting": ({}, dict(support="reflective", dust=8, vignetting=0.3)),
+    "no scale": (dict(scale_given=False), {}),
+    "12 bit": ({}, dict(bit_depth=12)),
+    "16 bit": ({}, dict(bit_depth=16)),
+    "strip 3 px": (dict(strip_thickness_mm=0.06), {}),
+    "strip 6 px": (dict(strip_thickness_mm=0.12), {}),
+    "R 25 px": (dict(drop_radius_mm=0.5, spreading_max_mm=1.3), {}),
+    "R 60 px, 512 px wide": (dict(drop_radius_mm=1.2, spreading_max_mm=2.8, width_px=512, height_px=256,
+                                  strip_length_mm=8.0), {}),
+}
+
+
+def grid_point(condition: str, preset: str, seed: int = 3):
+    """(Scenario, Optics) of one robustness-grid point (noise 2 %, 0.02 mm/px)."""
+    from pipeline.synth import Optics, Scenario
+    sc_kw, op_kw = GRID_CONDITIONS[condition]
+    pre = dict(GRID_PRESETS[preset])
+    if preset == "fold-encapsulated" and "spreading_max_mm" in sc_kw:
+        pre["spreading_max_mm"] = 2.45 * sc_kw["spreading_max_mm"]
+    sc = Scenario(**{**GRID_BASE, **pre, **{k: v for k, v in sc_kw.items() if k != "spreading_max_mm"
+                                             or preset != "fold-encapsulated"}})
+    return sc, Optics(**{"noise": 0.02, **op_kw})
+
+
+def track_grid_point(condition: str, preset: str, seed: int = 3) -> dict:
+    """Render, track and compare one grid point; the errors (``TARGETS`` keys and more)."""
+    from pipeline.synth import render_frames, truth_centerline, truth_frames, truth_summary
+    from pipeline.track import track_frames
+    sc, op = grid_point(condition, preset, seed)
+    frames = list(render_frames(sc, op, seed=seed))
+    tf, tc = truth_frames(sc), truth_centerline(sc)
+    truth = truth_summary(sc, tf, op)
+    try:
+        res = track_frames(frames, fps=sc.fps, strip_length_mm=sc.strip_length_mm,
+                           mm_per_px=sc.mm_per_px if sc.scale_given else None, gravity_m_s2=sc.gravity_m_s2,
+                           strip_thickness_mm=sc.strip_thickness_mm,
+                           full_scale=op.full_scale)
+    except Exception as exc:  # a refusal is a failed point, reported as such
+        return {"condition": condition, "preset": preset, "error": f"{type(exc).__name__}: {exc}"}
+    e = _errors(sc, op, res, tf, tc, truth)
+    e["ok"] = bool(all(abs(e[k]) < v for k, v in TARGETS.items()) and e["final_state_ok"]
+                   and e["contact_missing"] == 0)
+    return {"condition": condition, "preset": preset, **e}
+
+
 def _errors(sc, op, res, tf, tc, truth) -> dict:
     s = res.summary
     mpp = sc.mm_per_px
@@ -147,6 +213,7 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         res = track_frames(frames, fps=sc.fps, strip_length_mm=sc.strip_length_mm,
                            mm_per_px=sc.mm_per_px if sc.scale_given else None, gravity_m_s2=sc.gravity_m_s2,
+                           strip_thickness_mm=sc.strip_thickness_mm,
                            full_scale=op.full_scale)
         dt = time.perf_counter() - t0
         rows.append({"scenario": name, "method": "pipeline", **_errors(sc, op, res, tf, tc, truth),
@@ -203,6 +270,15 @@ def main(argv: list[str] | None = None) -> int:
         wp.append({"settings": label, "ms_per_frame": 1000 * dt / len(frames), **_errors(sc, op, res, tf, tc, truth)})
     wpd = pd.DataFrame(wp).sort_values("ms_per_frame").reset_index(drop=True)
 
+    # robustness grid: every condition x preset, small recordings
+    grid = []
+    conds = list(GRID_CONDITIONS)[:3] if args.quick else list(GRID_CONDITIONS)
+    for cond in conds:
+        for pre in GRID_PRESETS:
+            grid.append(track_grid_point(cond, pre))
+    gdf = pd.DataFrame(grid)
+    gdf.to_csv(out / "track_grid.csv", index=False, float_format="%.5g")
+
     df = pd.DataFrame(rows)
     df.to_csv(out / "track.csv", index=False, float_format="%.5g")
     wpd.to_csv(out / "track_work_precision.csv", index=False, float_format="%.5g")
@@ -254,7 +330,22 @@ def main(argv: list[str] | None = None) -> int:
     for _, r in wpd.iterrows():
         lines.append(f"| {r.settings} | {r.ms_per_frame:.2f} | {r.R_err_pct:.3f} | {r.contact_rms_px:.3f} | "
                      f"{r.centerline_worst_rms_px:.3f} |")
-    lines += ["", "![work-precision](track_work_precision.png)", ""]
+    lines += ["", "![work-precision](track_work_precision.png)", "",
+              "## Robustness grid (384x192 px, 44 frames, 0.02 mm/px, noise 2 %, strip 4 px, R 35 px unless said)",
+              "", "One condition at a time off the base; `ok`: every target met.  The metadata gives "
+              "strip_thickness_mm, as the synthetic sidecar does.", "",
+              "| condition | preset | ok | R % | U % | t_impact frames | contact RMS px | spreading_max % | "
+              "worst centreline px | length % | final state |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    gcols = ["R_err_pct", "U_err_pct", "t_impact_err_frames", "contact_rms_px", "spreading_max_err_pct",
+             "centerline_worst_rms_px", "length_err_pct", "final_state_ok"]
+    for _, r in gdf.iterrows():
+        if isinstance(r.get("error"), str):
+            lines.append(f"| {r.condition} | {r.preset} | NO | {r.error} |" + " |" * 7)
+            continue
+        lines.append(f"| {r.condition} | {r.preset} | {fmt(bool(r.ok))} | " +
+                     " | ".join(fmt(r[c] if c != "final_state_ok" else bool(r[c])) for c in gcols) + " |")
+    n_ok = int(gdf.get("ok", pd.Series(dtype=bool)).fillna(False).astype(bool).sum())
+    lines += ["", f"{n_ok} of {len(gdf)} grid points meet every target.", ""]
     write_text(out / "track.md", "\n".join(lines))
     print("\n".join(lines))
     return 0

@@ -38,8 +38,8 @@ EXPERIMENT_COLUMNS = ("id", "drop_radius_mm", "impact_velocity_m_s", "weber", "s
                       "status")
 #: further columns written after the contract's
 EXTRA_COLUMNS = ("series", "spreading_predicted_stderr_mm", "spreading_prediction_sigma_mm",
-                 "encapsulation_predicted", "encapsulation_observed", "final_state_observed_sim_rule",
-                 "final_state_delta_minus", "final_state_delta_plus", "prediction_robust", "numerical_error", "numerical_error_coarse", "sim_wall_time_s",
+                 "encapsulation_predicted", "encapsulation_observed", "encapsulation_observed_sim_rule",
+                 "final_state_observed_sim_rule", "final_state_delta_minus", "final_state_delta_plus", "prediction_robust", "numerical_error", "numerical_error_coarse", "sim_wall_time_s",
                  "impact_position_mm", "l_ec_mm", "tau_ms", "length_over_l_ec", "area_over_l_ec2",
                  "spreading_predicted_over_l_ec", "spreading_measured_over_l_ec", "cached")
 
@@ -382,13 +382,17 @@ def experiments_table(rows: list[ManifestRow], tracked: dict, comparisons: dict,
         r["final_state_observed"] = s.get("final_state")
         r["impact_position_mm"] = s.get("impact_position_mm")
         for k in ("spreading_predicted_mm", "spreading_predicted_stderr_mm", "spreading_prediction_sigma_mm",
-                  "encapsulation_predicted", "encapsulation_observed", "final_state_observed_sim_rule",
+                  "encapsulation_predicted", "final_state_observed_sim_rule",
                   "final_state_predicted", "shape_error",
                   "final_state_delta_minus", "final_state_delta_plus", "prediction_robust", "numerical_error",
                   "numerical_error_coarse", "sim_wall_time_s", "l_ec_mm", "tau_ms", "length_over_l_ec",
                   "area_over_l_ec2", "spreading_predicted_over_l_ec", "spreading_measured_over_l_ec", "series"):
             if k in c:
                 r[k] = c[k]
+        # the tracker's encapsulation (the shared measure, pipeline.geometry, on the tracked final frames);
+        # the bridge's evaluation of it with the wet zone pinned at maximal spreading beside it
+        r["encapsulation_observed"] = s.get("encapsulation")
+        r["encapsulation_observed_sim_rule"] = c.get("encapsulation_observed")
         if r["series"] is None:
             r["series"] = series_of.get(row.id, row.series)
         r["status"] = errors.get(row.id, "ok" if c else "not run")

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipeline.errors import SimulationError
+from pipeline.geometry import ENCAPSULATION_THRESHOLD, classify, encapsulation_of, wet_polyline
 from pipeline.progress import progress as progress_bar
 from pipeline.sim import contact as ct
 from pipeline.sim import forces as fmod
@@ -20,13 +21,10 @@ from pipeline.sim import rod
 from pipeline.sim.integrator import Stepper, StepFailed, constraint_error, project_positions
 from pipeline.sim.scene import Scene
 
-#: encapsulated when the wet strip sweeps at least this fraction of a turn around the liquid
-ENCAPSULATION_THRESHOLD = 0.75
-
-
 def encapsulation(q: np.ndarray, S1: float, S2: float, A: float, ds: float | None = None) -> float:
     """How far the wet strip wraps the drop: the angle swept by the wet part of the strip
-    (x(S1) -> nodes -> x(S2)) around the centroid of the liquid, over 2 pi, clipped to [0, 1].
+    (x(S1) -> nodes -> x(S2)) around the centroid of the liquid, over 2 pi, clipped to [0, 1]
+    (:func:`pipeline.geometry.encapsulation_of`, the definition shared with the tracker).
 
     Parameters
     ----------
@@ -44,21 +42,11 @@ def encapsulation(q: np.ndarray, S1: float, S2: float, A: float, ds: float | Non
         half a turn), 1 when the strip closes around the drop (the interface
         seen under a vanishing angle).
     """
-    from pipeline.sim.drop import _check, drop_geometry, liquid_centroid, locate
+    from pipeline.sim.drop import _check, liquid_centroid
 
     q, ds = _check(q, S1, S2, A, ds)
-    g = drop_geometry(q, S1, S2, A, ds=ds)
     c = liquid_centroid(q, S1, S2, A, ds=ds)
-    nseg = q.shape[0] - 1
-    j1, _ = locate(S1, ds, nseg)
-    j2, _ = locate(S2, ds, nseg)
-    wet = np.vstack([g.x1[None], q[j1 + 1:j2 + 1], g.x2[None]])
-    return float(min(1.0, abs(fmod.angle_swept(wet, c)) / (2 * math.pi)))
-
-
-def classify(enc: float) -> str:
-    """'encapsulated' when encapsulation >= ENCAPSULATION_THRESHOLD, else 'open'."""
-    return "encapsulated" if enc >= ENCAPSULATION_THRESHOLD else "open"
+    return encapsulation_of(wet_polyline(q, S1, S2, ds=ds), c)
 
 
 @dataclass

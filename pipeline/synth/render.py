@@ -148,11 +148,21 @@ class Renderer:
         return scale * (op.drop_level + (op.spot_level - op.drop_level) * g)
 
     @staticmethod
-    def _paint(L: np.ndarray, patch, level) -> None:
-        """Paint a coverage patch of a given level (scalar, or a function of the window) onto L."""
+    def _paint(L: np.ndarray, patch, level, within: np.ndarray | None = None) -> None:
+        """Paint a coverage patch of a given level (scalar, or a function of the window) onto L.
+
+        ``within`` (window shape): the fraction of each pixel the layer L
+        stands for (the part above, or below, the support's surface).  A
+        shape lies on one side of that surface only, so its coverage of the
+        layer is its coverage of the pixel divided by that fraction: a strip
+        resting on the support then meets it with no seam of background.
+        """
         if patch is None:
             return
         (i0, i1, j0, j1), c = patch
+        if within is not None:
+            f = within[i0:i1, j0:j1]
+            c = np.where(f > 1e-9, np.clip(c / np.maximum(f, 1e-9), 0.0, 1.0), 0.0)
         v = level((i0, i1, j0, j1)) if callable(level) else level
         sub = L[i0:i1, j0:j1]
         sub += c * (v - sub)
@@ -175,23 +185,29 @@ class Renderer:
             return out
         i0, i1, j0, j1 = win
         wshape, offset = (i1 - i0, j1 - j0), (j0, i0)
-        base = self.static[i0:i1, j0:j1]
         acc = np.zeros(wshape)
         c_sup = np.broadcast_to(self.c_sup[i0:i1], wshape)
+        # the scene above the support's surface and the support band below it are
+        # painted as two layers, each shape on its side, then mixed by c_sup
+        above_f = 1.0 - c_sup
+        has_sup = op.support != "none"
         for snap in snaps:
-            L = base.copy()
             drop, strip = snap[0], snap[1]
+            A = np.full(wshape, op.background_level)
+            self._paint(A, drop.patch(wshape, offset), lambda w, drop=drop: self._drop_level(drop, w, offset),
+                        above_f if has_sup else None)
+            self._paint(A, strip.patch(wshape, offset), op.strip_level, above_f if has_sup else None)
+            if not has_sup:
+                acc += A
+                continue
+            band = np.full(wshape, op.support_level)
             if reflective:
                 ratio = op.reflectivity
-                band = np.full(wshape, op.support_level)
                 dm, sm = snap[2], snap[3]
                 self._paint(band, dm.patch(wshape, offset),
-                            lambda w, dm=dm: self._drop_level(dm, w, offset, ratio, mirrored=True))
-                self._paint(band, sm.patch(wshape, offset), ratio * op.strip_level)
-                L += c_sup * (band - op.support_level)
-            self._paint(L, drop.patch(wshape, offset), lambda w, drop=drop: self._drop_level(drop, w, offset))
-            self._paint(L, strip.patch(wshape, offset), op.strip_level)
-            acc += L
+                            lambda w, dm=dm: self._drop_level(dm, w, offset, ratio, mirrored=True), c_sup)
+                self._paint(band, sm.patch(wshape, offset), ratio * op.strip_level, c_sup)
+            acc += above_f * A + c_sup * band
         out[i0:i1, j0:j1] = acc / len(snaps)
         return out
 

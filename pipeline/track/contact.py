@@ -133,7 +133,8 @@ def project(points: np.ndarray, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
 def circle_face_crossings(circle: tuple[float, float, float], nodes: np.ndarray, half: float,
                           s_mid: float, prev: tuple[float, float] | None = None,
-                          max_jump: float | None = None) -> tuple[float, float] | None:
+                          max_jump: float | None = None,
+                          velocity: tuple[float, float] | None = None) -> tuple[float, float] | None:
     """Arc lengths where a circle crosses the wet face, on either side of ``s_mid``.
 
     Parameters
@@ -149,8 +150,10 @@ def circle_face_crossings(circle: tuple[float, float, float], nodes: np.ndarray,
         The previous frame's contact lines: the crossings nearest to them are
         taken (continuity).  Without it, the crossings nearest to ``s_mid``.
     max_jump : float, optional
-        Largest move from ``prev`` accepted (px); a farther crossing holds the
-        contact line at ``prev``.
+        Largest move from ``prev`` (+ ``velocity``) accepted (px); a farther
+        crossing holds the contact line at that prediction.
+    velocity : (v_left, v_right), optional
+        Last motion of the contact lines, px/frame (see :func:`hold_jumps`).
 
     Returns
     -------
@@ -173,15 +176,42 @@ def circle_face_crossings(circle: tuple[float, float, float], nodes: np.ndarray,
         return None
     if prev is None:
         return float(left.max()), float(right.min())
-    sl = float(left[np.argmin(np.abs(left - prev[0]))])
-    sr = float(right[np.argmin(np.abs(right - prev[1]))])
+    v = (0.0, 0.0) if velocity is None else velocity
+    sl = float(left[np.argmin(np.abs(left - prev[0] - v[0]))])
+    sr = float(right[np.argmin(np.abs(right - prev[1] - v[1]))])
     if max_jump is not None:
         # contact lines move continuously: a crossing far from the last one is another
         # part of the strip meeting the circle (the crossing at the contact line has gone
         # tangent); the contact line is then held
-        sl = sl if abs(sl - prev[0]) <= max_jump else float(prev[0])
-        sr = sr if abs(sr - prev[1]) <= max_jump else float(prev[1])
+        sl, sr = hold_jumps((sl, sr), prev, max_jump, velocity)
     return sl, sr
+
+
+def hold_jumps(new: tuple[float, float], prev: tuple[float, float], max_jump: float,
+               velocity: tuple[float, float] | None = None) -> tuple[float, float]:
+    """Contact lines with implausible one-frame moves held at their predicted place.
+
+    The prediction is ``prev`` moved by ``velocity`` (px per frame, the last
+    accepted motion: spreading is fast just after impact, 5-15 px per frame);
+    a crossing farther than ``max_jump`` from it belongs to another part of
+    the strip and the contact line is held at the prediction.
+
+    Parameters
+    ----------
+    new, prev : (s_left, s_right), px
+    max_jump : float, px
+    velocity : (v_left, v_right), px/frame, optional (default 0)
+
+    Returns
+    -------
+    (s_left, s_right), px
+    """
+    v = (0.0, 0.0) if velocity is None else velocity
+    out = []
+    for k in range(2):
+        pred = float(prev[k]) + float(v[k])
+        out.append(float(new[k]) if abs(new[k] - pred) <= max_jump else pred)
+    return out[0], out[1]
 
 
 def run_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, level: float,
@@ -240,7 +270,8 @@ def run_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, level: flo
 def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_level: float,
                      s_mid: float, seed: tuple[float, float], radius: float, offsets: tuple,
                      outlier_sigma: float = 3.0, prev: tuple[float, float] | None = None,
-                     max_jump: float | None = None) -> ContactResult | None:
+                     max_jump: float | None = None,
+                     velocity: tuple[float, float] | None = None) -> ContactResult | None:
     """Contact lines of one frame after impact.
 
     Parameters
@@ -263,7 +294,11 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
     prev : (s_left, s_right), optional
         The previous frame's contact lines (continuity).
     max_jump : float, optional
-        Largest frame-to-frame move of a contact line accepted, px.
+        Largest frame-to-frame move of a contact line accepted, px (from the
+        prediction ``prev + velocity``).
+    velocity : (v_left, v_right), optional
+        Predicted motion of the contact lines this frame, px/frame (the last
+        motion, damped: see :func:`contact_velocity`); None: 0.
 
     Returns
     -------
@@ -284,7 +319,7 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
         rms = float(np.sqrt(np.mean(res ** 2)))
         if np.isfinite(cr) and cr < 20 * radius and rms < 0.5 + 0.02 * radius:
             circle = (cx, cy, cr)
-            cr_pair = circle_face_crossings(circle, nodes, half, s_mid, prev, max_jump)
+            cr_pair = circle_face_crossings(circle, nodes, half, s_mid, prev, max_jump, velocity)
             if cr_pair is not None:
                 result = ContactResult(cr_pair[0], cr_pair[1], circle, None, "circle")
         # centroid of the drop's outline: the free surface and the wet face
@@ -302,8 +337,22 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
             return None
         sl, sr = pair
         if prev is not None and max_jump is not None:
-            sl = sl if abs(sl - prev[0]) <= max_jump else float(prev[0])
-            sr = sr if abs(sr - prev[1]) <= max_jump else float(prev[1])
+            sl, sr = hold_jumps((sl, sr), prev, max_jump, velocity)
         result = ContactResult(sl, sr, circle, None, "run")
     result.centroid = centroid
     return result
+
+
+#: damping of the contact lines' last motion in their prediction
+VELOCITY_DAMPING = 0.7
+
+
+def contact_velocity(prev: tuple[float, float] | None, prev2: tuple[float, float] | None,
+                     damping: float = VELOCITY_DAMPING) -> tuple[float, float] | None:
+    """Predicted motion of the contact lines (px/frame) from their last two positions.
+
+    ``damping * (prev - prev2)``; None when either is missing.
+    """
+    if prev is None or prev2 is None:
+        return None
+    return damping * (prev[0] - prev2[0]), damping * (prev[1] - prev2[1])

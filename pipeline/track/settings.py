@@ -39,10 +39,8 @@ class TrackSettings:
         Window (frames) of the moving median applied to Delta(t) before the
         first local maximum is picked.
     final_frames : int
-        Last frames used to decide the final state.
-    encapsulation_angle_deg : float
-        Angle subtended by the strip around the drop's centroid above which
-        the final state is "encapsulated".
+        Last frames used to decide the final state (the median of their
+        encapsulation, :mod:`pipeline.geometry`, against its threshold).
     """
 
     n_rays: int = 128
@@ -57,7 +55,6 @@ class TrackSettings:
     output_spacing_mm: float | None = None
     smooth_spreading: int = 5
     final_frames: int = 3
-    encapsulation_angle_deg: float = 330.0
 
     def __post_init__(self):
         def bad(name, why):
@@ -89,5 +86,3 @@ class TrackSettings:
             bad("smooth_spreading", "should be an integer in [1, 51]")
         if not (isinstance(self.final_frames, int) and 1 <= self.final_frames <= 100):
             bad("final_frames", "should be an integer in [1, 100]")
-        if not (180 < self.encapsulation_angle_deg < 360):
-            bad("encapsulation_angle_deg", "should be in (180, 360) degrees")

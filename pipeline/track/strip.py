@@ -355,6 +355,14 @@ def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
     normals = np.tile([0.0, -1.0], (w, 1))
     top, bot, core, out_t, out_b = edges_along_normals(f, nodes, normals, half_guess, None, 4.0,
                                                       min_contrast=0.1)
+    if thickness_hint is not None and np.isfinite(top).mean() > min_fraction:
+        # the darkest row may lie in a shiny support's reflection, under the strip:
+        # search again h/2 below the upper edge found
+        y_guess = float(np.nanmedian(y_guess - top)) + 0.5 * float(thickness_hint)
+        half_guess = max(1.5, 0.5 * float(thickness_hint))
+        nodes = np.column_stack([xs, np.full(w, y_guess)])
+        top, bot, core, out_t, out_b = edges_along_normals(f, nodes, normals, half_guess, None, 4.0,
+                                                          min_contrast=0.1)
     # the line: darker than what lies on both sides of it
     level0 = float(np.percentile(core, 90))
     # (below it may be lighter, a dark support, or a shiny support's mirror image)

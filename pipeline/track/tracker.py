@@ -6,6 +6,7 @@ reads a recording and its metadata first.  See docs/track.md for the methods.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 from dataclasses import dataclass, field
@@ -16,6 +17,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline.errors import InputError, MeasurementError, ParameterError, PipelineError
+from pipeline.geometry import angle_swept, classify, encapsulation_of, polygon_centroid, wet_polyline
 from pipeline.outputs import atomic_output_dir, write_json
 from pipeline.progress import progress as progress_bar
 from pipeline.track.contact import measure_contacts, project
@@ -128,35 +130,108 @@ def track_recording(video_path: str | os.PathLike, meta: Any = None, settings: T
         meta = base
     m = _meta_values(meta)
     warnings = [str(w) for w in m.warnings]
+    read_warn: list[str] = []
     with open_recording(video_path) as rec:
         n_decl = len(rec)
         full_scale = float((1 << int(rec.bit_depth)) - 1) if getattr(rec, "bit_depth", None) else None
         if m.fps is None and getattr(rec, "frame_rate", None):
             m.fps = float(rec.frame_rate)
         warnings += [str(w) for w in getattr(rec, "warnings", [])]
-        frames = []
-        try:
-            for img in rec.iter_frames():
-                frames.append(np.asarray(img))
-        except PipelineError as exc:
-            warnings.append(f"only {len(frames)} of {n_decl} frames could be read ({exc.detail})")
-    if not frames:
-        raise InputError("the recording holds no readable frame", src)
-    if m.fps is None:
-        raise ParameterError("fps missing: the file does not carry a frame rate; give it in the sidecar "
-                             "or with --fps", src)
-    declared = max(n_decl, int(getattr(rec, "n_declared", 0) or 0))
+        declared = max(n_decl, int(getattr(rec, "n_declared", 0) or 0))
+        n = n_decl
+        while True:
+            frames = _RecordingFrames(rec, n)
+            try:
+                if n == 0:
+                    raise InputError("the recording holds no readable frame", src)
+                if m.fps is None:
+                    raise ParameterError("fps missing: the file does not carry a frame rate; give it in the "
+                                         "sidecar or with --fps", src)
+                return _track(frames, fps=m.fps, strip_length_mm=m.strip_length_mm, mm_per_px=m.mm_per_px,
+                              gravity_m_s2=m.gravity_m_s2, liquid_density_kg_m3=m.liquid_density_kg_m3,
+                              surface_tension_n_m=m.surface_tension_n_m, strip_thickness_mm=m.strip_thickness_mm,
+                              full_scale=full_scale, settings=settings,
+                              source=src, progress=progress, warnings=warnings + read_warn)
+            except _ReadFailure as fail:
+                # frames from fail.index on cannot be read: track the readable ones (as a truncated file)
+                n = fail.index
+                read_warn = [f"only {n} of {n_decl} frames could be read ({fail.exc.detail})"]
+            except MeasurementError as exc:
+                if frames.unread_from is not None and not read_warn:
+                    bad = _first_unreadable(rec, frames.unread_from, n)
+                    if bad is not None:   # an unread frame further on fails: decide on the readable ones
+                        n = bad[0]
+                        read_warn = [f"only {n} of {n_decl} frames could be read ({bad[1].detail})"]
+                        continue
+                if declared > n:
+                    raise MeasurementError(f"{exc.detail} (the file is truncated: only {n} of {declared} "
+                                           "frames are readable)", src) from None
+                raise
+
+
+class _ReadFailure(Exception):
+    """A frame of a recording could not be read (internal: the tracker restarts on the readable frames)."""
+
+    def __init__(self, index: int, exc: PipelineError):
+        super().__init__(str(exc))
+        self.index, self.exc = index, exc
+
+
+class _RecordingFrames:
+    """The first ``n`` frames of an open recording, read lazily (never all in memory).
+
+    ``iter_frames`` yields frames in order; a reading error becomes
+    :class:`_ReadFailure` with the failing index.  ``unread_from`` is the
+    first index not read yet by a pass that stopped early (None once the last
+    frame has been read).
+    """
+
+    def __init__(self, rec, n: int):
+        self.rec, self.n = rec, n
+        self.unread_from: int | None = 0
+
+    def __len__(self) -> int:
+        return self.n
+
+    def iter_frames(self, start: int, stop: int):
+        i = start
+        it = self.rec.iter_frames(start, stop) if stop > start else iter(())
+        while i < stop:
+            try:
+                img = next(it)
+            except PipelineError as exc:
+                raise _ReadFailure(i, exc) from None
+            except StopIteration:
+                raise _ReadFailure(i, InputError("the reader stopped early", str(self.rec.path))) from None
+            i += 1
+            self.unread_from = i if i < self.n else None
+            yield np.asarray(img)
+
+
+class _ListFrames:
+    """Frames held in memory, with the same interface as :class:`_RecordingFrames`."""
+
+    def __init__(self, frames: Sequence[np.ndarray]):
+        self.frames = frames
+        self.unread_from = None
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def iter_frames(self, start: int, stop: int):
+        for i in range(start, stop):
+            yield np.asarray(self.frames[i])
+
+
+def _first_unreadable(rec, start: int, n: int) -> tuple[int, PipelineError] | None:
+    """(index, error) of the first frame in ``start .. n-1`` that cannot be read, or None."""
+    i = start
     try:
-        return track_frames(frames, fps=m.fps, strip_length_mm=m.strip_length_mm, mm_per_px=m.mm_per_px,
-                            gravity_m_s2=m.gravity_m_s2, liquid_density_kg_m3=m.liquid_density_kg_m3,
-                            surface_tension_n_m=m.surface_tension_n_m, strip_thickness_mm=m.strip_thickness_mm,
-                            full_scale=full_scale, settings=settings,
-                            source=src, progress=progress, warnings=warnings)
-    except MeasurementError as exc:
-        if declared > len(frames):
-            raise MeasurementError(f"{exc.detail} (the file is truncated: only {len(frames)} of {declared} "
-                                   "frames are readable)", src) from None
-        raise
+        for _ in rec.iter_frames(start, n):
+            i += 1
+    except PipelineError as exc:
+        return i, exc
+    return None
 
 
 def _full_scale(frame: np.ndarray) -> float:
@@ -206,6 +281,22 @@ def track_frames(frames: Sequence[np.ndarray], fps: float, strip_length_mm: floa
     -------
     TrackResult
     """
+    return _track(_ListFrames(frames), fps=fps, strip_length_mm=strip_length_mm, mm_per_px=mm_per_px,
+                  gravity_m_s2=gravity_m_s2, liquid_density_kg_m3=liquid_density_kg_m3,
+                  surface_tension_n_m=surface_tension_n_m, strip_thickness_mm=strip_thickness_mm,
+                  full_scale=full_scale, settings=settings, source=source, progress=progress, warnings=warnings)
+
+
+def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float | None, gravity_m_s2: float,
+           liquid_density_kg_m3: float, surface_tension_n_m: float, strip_thickness_mm: float | None,
+           full_scale: float | None, settings: TrackSettings, source: str, progress: bool,
+           warnings: list | None) -> TrackResult:
+    """The tracker on a frame source read in two sequential passes (see :func:`track_frames`).
+
+    ``frames`` has ``len()`` and ``iter_frames(start, stop)``: a first pass
+    reads up to the first usable frame (background, strip at rest), the second
+    reads every later frame once.  Only per-frame measurements are kept.
+    """
     warnings = list(warnings or [])
     n = len(frames)
     if n == 0:
@@ -217,33 +308,28 @@ def track_frames(frames: Sequence[np.ndarray], fps: float, strip_length_mm: floa
                                "and after impact)", source)
     if mm_per_px is None and not strip_length_mm:
         raise ParameterError("neither mm_per_px nor strip_length_mm is given: no scale", source)
-    if full_scale is None:
-        full_scale = _full_scale(np.asarray(frames[0]))
     s = settings
 
     # ---------------------------------------------------------------- set-up
+    # first pass: up to the first usable frame
     usable = np.zeros(n, bool)
     saturated = np.zeros(n)
     first = None
-    for i in range(n):
-        ok, sat = frame_quality(np.asarray(frames[i]), full_scale)
+    f0 = None
+    for i, img in enumerate(frames.iter_frames(0, n)):
+        if full_scale is None:
+            full_scale = _full_scale(img)
+        ok, sat = frame_quality(img, full_scale)
         usable[i], saturated[i] = ok, sat
-        if ok and first is None:
-            first = i
+        if ok:
+            first, f0 = i, img
+            break
     if first is None:
         raise MeasurementError(f"all {n} frames are blank (all black, saturated or uniform)", source)
     if first > 0:
         warnings.append(f"frames 0-{first - 1} are blank; tracking starts at frame {first}")
-    n_sat = int(np.count_nonzero(saturated > 0.01))
-    if n_sat:
-        worst = int(np.argmax(saturated))
-        warnings.append(f"{n_sat} frame(s) have more than 1 % saturated pixels (worst: frame {worst}, "
-                        f"{100 * saturated[worst]:.1f} %)")
-    if (~usable).sum() > first:
-        bad = [i for i in range(first, n) if not usable[i]]
-        warnings.append(f"{len(bad)} blank or unusable frame(s) skipped (first: frame {bad[0]})")
+    quality_at = len(warnings)   # the warnings on the later frames' quality go here, after the pass
 
-    f0 = np.asarray(frames[first])
     norm = make_normalizer(f0, full_scale, feature_px=0.6 * min(f0.shape))
     F0 = norm(f0)
     H, W = F0.shape
@@ -303,12 +389,19 @@ def track_frames(frames: Sequence[np.ndarray], fps: float, strip_length_mm: floa
     lost_strip = []
     bar = progress_bar(total=n, desc="frames tracked", unit="frame") if progress else None
     try:
-        for i in range(n):
+        if bar is not None:
+            bar.update(first)
+        stream = itertools.chain([f0], frames.iter_frames(first + 1, n))
+        del f0
+        for i, img in enumerate(stream, start=first):
             if bar is not None:
                 bar.update(1)
-            if not usable[i] or i < first:
-                continue
-            F = F0 if i == first else norm(np.asarray(frames[i]))
+            if i > first:
+                usable[i], saturated[i] = frame_quality(img, full_scale)
+                if not usable[i]:
+                    continue
+            F = F0 if i == first else norm(img)
+            del img
             # --- strip (predicted with the last motion)
             pred = state
             if prev_nodes is not None and contact_started:
@@ -411,6 +504,16 @@ def track_frames(frames: Sequence[np.ndarray], fps: float, strip_length_mm: floa
     finally:
         if bar is not None:
             bar.close()
+    quality_warn = []
+    n_sat = int(np.count_nonzero(saturated > 0.01))
+    if n_sat:
+        worst = int(np.argmax(saturated))
+        quality_warn.append(f"{n_sat} frame(s) have more than 1 % saturated pixels (worst: frame {worst}, "
+                            f"{100 * saturated[worst]:.1f} %)")
+    if (~usable).sum() > first:
+        bad = [i for i in range(first, n) if not usable[i]]
+        quality_warn.append(f"{len(bad)} blank or unusable frame(s) skipped (first: frame {bad[0]})")
+    warnings[quality_at:quality_at] = quality_warn
 
     # ---------------------------------------------------------------- drop summary
     if not any(c is not None for c in circ):
@@ -521,7 +624,7 @@ def track_frames(frames: Sequence[np.ndarray], fps: float, strip_length_mm: floa
         warnings.append(f"a strip end is out of view in {len(ends_out)} frame(s) (first: {ends_out[0]})")
 
     # final state
-    final_state, angle = _final_state(cont, strip_nodes, s.final_frames, s.encapsulation_angle_deg)
+    final_state, enc, angle = _final_state(cont, strip_nodes, s.final_frames)
     summary = {
         "drop_radius_mm": R_mm,
         "impact_velocity_m_s": U,
@@ -531,7 +634,12 @@ def track_frames(frames: Sequence[np.ndarray], fps: float, strip_length_mm: floa
         "spreading_max_mm": d_max,
         "impact_position_mm": s_c,
         "final_state": final_state,
+        "encapsulation": enc,
         "mm_per_px": mm_per_px,
+        "origin_px": [float(x00), float(y00)],
+        "image_axes": "origin_px = (column, row) of the strip's left end in the first frame, pixel centres at "
+                      "integers, rows down; x_mm = (column - origin_px[0]) * mm_per_px, "
+                      "z_mm = -(row - origin_px[1]) * mm_per_px",
         "warnings": warnings,
         "source": source,
         "n_frames": n,
@@ -582,21 +690,79 @@ def _first_maximum(delta: np.ndarray, window: int) -> tuple[int, float]:
     return int(idx[jraw]), value
 
 
-def _final_state(cont, strip_nodes, n_last: int, threshold_deg: float) -> tuple[str, float]:
-    """Open or encapsulated from the last frames (see docs/track.md)."""
-    angles = []
+def _liquid_centroid(nodes: np.ndarray, wet: np.ndarray, s_mid: float, s_nodes: np.ndarray,
+                     circle: tuple | None, fallback) -> tuple | None:
+    """Centroid of the liquid region seen in a frame, image px.
+
+    The region bounded by the wet part of the centreline (``wet``, from one
+    contact line to the other) and the circle fitted to the free surface,
+    closed along the arc of that circle on the drop's side of the wet strip
+    (of the two arcs between the contact lines, the one whose middle lies
+    farther along the strip's normal at the wet zone's middle, the side the
+    drop sits on).  Without a circle: ``fallback`` (the centroid of the drop's
+    outline points).
+    """
+    if circle is None or not all(np.isfinite(circle)):
+        return fallback
+    cx, cy, r = circle
+    a1 = math.atan2(wet[0, 1] - cy, wet[0, 0] - cx)
+    a2 = math.atan2(wet[-1, 1] - cy, wet[-1, 0] - cx)
+    # the drop side: the normal of the centreline at the wet middle, towards the wet face
+    k = int(np.clip(np.searchsorted(s_nodes, s_mid), 1, len(nodes) - 1))
+    t_vec = nodes[k] - nodes[k - 1]
+    normal = np.array([t_vec[1], -t_vec[0]]) / (np.hypot(*t_vec) + 1e-12)
+    mid = 0.5 * (nodes[k - 1] + nodes[k])
+    best = None
+    for sweep in ((a1 - a2) % (2 * np.pi), -((a2 - a1) % (2 * np.pi))):   # x2 -> x1 counter-clockwise, clockwise
+        am = a2 + 0.5 * sweep
+        p_mid = np.array([cx + r * math.cos(am), cy + r * math.sin(am)])
+        side = float(np.dot(p_mid - mid, normal))
+        if best is None or side > best[0]:
+            best = (side, sweep)
+    sweep = best[1]
+    n_arc = max(8, int(abs(sweep) * r / 2.0))
+    ang = a2 + sweep * np.linspace(0.0, 1.0, n_arc + 1)[1:-1]
+    arc = np.column_stack([cx + r * np.cos(ang), cy + r * np.sin(ang)])
+    c = polygon_centroid(np.vstack([wet, arc]))
+    return (float(c[0]), float(c[1])) if np.all(np.isfinite(c)) else fallback
+
+
+def _final_state(cont, strip_nodes, n_last: int) -> tuple[str, float, float]:
+    """Open or encapsulated from the last frames with contact lines (see docs/track.md).
+
+    The shared measure (:mod:`pipeline.geometry`): the angle swept by the wet
+    part of the tracked centreline (between the tracked contact lines) around
+    the centroid of the liquid region seen in the frame (:func:`_liquid_centroid`),
+    over 2 pi, clipped to [0, 1]; its median over the last ``n_last`` frames
+    with a free-surface circle (among the last ``4 n_last`` contact frames;
+    none: the last ``n_last`` with the outline's centroid) is compared with
+    ``ENCAPSULATION_THRESHOLD``.  Returns (state,
+    encapsulation, angle in degrees swept by the whole centreline around the
+    drop's outline centroid, a diagnostic).
+    """
+    # (encapsulation, whole-strip angle, region from a circle?) of the last contact frames, latest first
+    found = []
     for i in range(len(cont) - 1, -1, -1):
         cr, nodes = cont[i], strip_nodes[i]
         if cr is None or nodes is None:
             continue
-        c = cr.centroid or (cr.circle[:2] if cr.circle else None)
-        if c is None:
+        c_out = cr.centroid or (cr.circle[:2] if cr.circle else None)
+        if c_out is None:
             continue
-        a = np.unwrap(np.arctan2(nodes[:, 1] - c[1], nodes[:, 0] - c[0]))
-        angles.append(abs(float(a[-1] - a[0])) * 180.0 / np.pi)
-        if len(angles) >= n_last:
+        s_nodes = arc_length(nodes)
+        s1 = min(max(float(cr.s_left), 0.0), s_nodes[-1])
+        s2 = min(max(float(cr.s_right), 0.0), s_nodes[-1])
+        if not s2 > s1:
+            continue
+        wet = wet_polyline(nodes, s1, s2, s_nodes=s_nodes)
+        c = _liquid_centroid(nodes, wet, 0.5 * (s1 + s2), s_nodes, cr.circle, c_out)
+        found.append((encapsulation_of(wet, c), abs(angle_swept(nodes, c_out)) * 180.0 / np.pi,
+                      cr.circle is not None))
+        if len(found) >= 4 * n_last:
             break
-    if not angles:
-        return "open", float("nan")
-    ang = float(np.median(angles))
-    return ("encapsulated" if ang >= threshold_deg else "open"), ang
+    if not found:
+        return "open", float("nan"), float("nan")
+    # frames whose liquid region is closed by the free-surface circle; else the outline centroid
+    use = [f for f in found if f[2]][:n_last] or found[:n_last]
+    enc = float(np.median([f[0] for f in use]))
+    return classify(enc), enc, float(np.median([f[1] for f in use]))
