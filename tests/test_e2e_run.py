@@ -87,13 +87,13 @@ def test_tracked_values_against_truth(local_run):
         assert row["impact_velocity_m_s"] == pytest.approx(t["impact_velocity_m_s"], rel=0.05), rid
         assert row["spreading_measured_mm"] == pytest.approx(
             t["spreading_max_mm"], abs=max(0.1, 0.02 * t["spreading_max_mm"])), rid
-        # the simulator's open/encapsulated rule applied to the tracked shape gives the truth's state
+        # one open/encapsulated rule (pipeline.geometry) for tracker and simulator: the tracked final
+        # state is the truth's, and the tracked shape with the wet zone held at maximal spreading
+        # (as simulated) gives the simulator's encapsulation
         tr = local_run["truth"]["recordings"][rid]
+        assert row["final_state_observed"] == t["final_state"], rid
         assert row["final_state_observed_sim_rule"] == t["final_state"], rid
-        assert row["encapsulation_observed"] == pytest.approx(tr["encapsulation_true"], abs=0.05), rid
-        if t["final_state"] == "open":
-            # the tracker's own rule (a larger angle) cannot call an open shape encapsulated
-            assert row["final_state_observed"] == "open", rid
+        assert row["encapsulation_observed_sim_rule"] == pytest.approx(tr["encapsulation_true"], abs=0.05), rid
 
 
 def test_fit_recovers_the_true_law(local_run):

@@ -88,3 +88,23 @@ def test_no_drop_gives_none():
     allowed = np.zeros(f.shape, bool)
     allowed[:190] = True
     assert rough_drop(f, allowed) is None
+
+
+def test_contact_lines_hold_far_jumps_but_follow_fast_spreading():
+    """Continuity of the contact lines: a jump is judged from the prediction prev + damped last motion."""
+    from pipeline.track.contact import VELOCITY_DAMPING, contact_velocity, hold_jumps
+    # spreading at 10 px/frame per side, max_jump 8 px: held without the motion, followed with it
+    track = [(100.0 - 10 * k, 200.0 + 10 * k) for k in range(6)]
+    held = track[1]
+    for new in track[2:]:
+        held = hold_jumps(new, held, 8.0)
+    assert held == track[1]                          # stuck: every move exceeds 8 px from the last place
+    got = [track[0], track[1]]
+    for new in track[2:]:
+        got.append(hold_jumps(new, got[-1], 8.0, contact_velocity(got[-1], got[-2])))
+    assert got == track
+    # a crossing 30 px away (another part of the strip) is held at the prediction
+    v = contact_velocity(track[3], track[2])
+    assert v == pytest.approx((-10 * VELOCITY_DAMPING, 10 * VELOCITY_DAMPING))
+    out = hold_jumps((track[3][0] - 30.0, track[3][1] + 3.0), track[3], 8.0, v)
+    assert out[0] == pytest.approx(track[3][0] + v[0]) and out[1] == pytest.approx(track[3][1] + 3.0)

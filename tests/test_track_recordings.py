@@ -128,15 +128,29 @@ def test_final_state_by_the_shared_rule(fold):
 
 @pytest.mark.parametrize("rid", ["r16_fast", "r16_mid"])
 def test_demo_final_state_and_encapsulation(rid):
-    """Demo recordings (simulated histories): the tracker's state and encapsulation are the simulator's
-    on the true shape (data/demo/truth.json), the encapsulation within 0.07."""
+    """Demo recordings (simulated histories, data/demo): the tracker's state is the simulator's, and its
+    encapsulation is the shared measure on the rendered true shape of the last 3 frames within 0.03.
+
+    (The simulator's own value, truth.json, is 0.02-0.04 higher: it keeps the wet zone pinned where it
+    was at maximal spreading, while the rendered contact lines recede a little afterwards.)"""
     import json
     from pathlib import Path
 
+    import pandas as pd
+
+    from pipeline.geometry import encapsulation_of, wet_polyline
     from pipeline.track import track_recording
 
     demo = Path(__file__).resolve().parents[1] / "data" / "demo"
     truth = json.loads((demo / "truth.json").read_text())["recordings"][rid]
+    tf = pd.read_csv(demo / f"{rid}.truth_frames.csv")
+    tc = pd.read_csv(demo / f"{rid}.truth_centerline.csv")
+    e_true = []
+    for k in sorted(tf.frame)[-3:]:
+        r, c = tf[tf.frame == k].iloc[0], tc[tc.frame == k]
+        wet = wet_polyline(c[["x_mm", "z_mm"]].to_numpy(), r.contact_left_mm, r.contact_right_mm,
+                           s_nodes=c.s_mm.to_numpy())
+        e_true.append(encapsulation_of(wet, (r.liquid_x_mm, r.liquid_z_mm)))
     res = track_recording(demo / f"{rid}.avi")
     assert res.summary["final_state"] == truth["final_state_true"]
-    assert abs(res.summary["encapsulation"] - truth["encapsulation_true"]) < 0.07
+    assert abs(res.summary["encapsulation"] - float(np.median(e_true))) < 0.03

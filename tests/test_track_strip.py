@@ -83,3 +83,34 @@ def test_rest_on_a_shiny_support_with_the_known_thickness():
     assert st is not None and st.thickness == pytest.approx(h)
     assert np.all(np.abs(st.nodes[:, 1] - sc.origin_px[1]) < 0.15)
     assert abs(st.nodes[0, 0] - sc.origin_px[0]) < 0.3
+
+
+def test_strip_stays_on_a_shiny_support_under_the_drop():
+    """Flat strip on a mirror, the drop landing: strip, drop and their reflections leave no edge under
+    the wet zone; the strip stays on its support (within 0.3 px) rather than follow the drop."""
+    from pipeline.synth import Optics, Scenario, render_frames, truth_centerline
+    from pipeline.synth.render import Renderer
+    sc = Scenario(n_frames=16, width_px=320, height_px=160, strip_length_mm=5.0, drop_radius_mm=0.6,
+                  spreading_max_mm=1.5, impact_frame=6.4)
+    op = Optics(support="reflective", noise=0.02)
+    frames = list(render_frames(sc, op, seed=4))
+    norm = make_normalizer(frames[0], op.full_scale, feature_px=0.6 * min(frames[0].shape))
+    h = sc.strip_thickness_mm / sc.mm_per_px
+    rest = measure_rest(norm(frames[0]), thickness_hint=h)
+    a, b = np.polyfit(rest.nodes[:, 0], rest.nodes[:, 1], 1)
+    noise = float(1.4826 * np.median(np.abs(np.diff(norm(frames[0])[::2, ::2], axis=1))) / np.sqrt(2.0))
+    st = StripState(nodes=resample(rest.nodes, 126), thickness=rest.thickness, level=rest.level,
+                    length=rest.length, thickness_clean=rest.thickness_clean, rest_length=rest.length)
+    tc = truth_centerline(sc)
+    col0, row0 = sc.origin_px
+    L = rest.length
+    for k in range(1, sc.n_frames):
+        s_mid = 0.5 * L
+        wet = (s_mid - 0.6 * h * (k - 6), s_mid + 0.6 * h * (k - 6)) if k > 7 else None
+        st = update_strip(norm(frames[k]), st, 6.0, 2, 1.0, wet=wet, floor=(a, b + 0.05), noise=noise)
+        g = tc[tc.frame == k]
+        yt = row0 - g.z_mm.to_numpy() / sc.mm_per_px
+        xt = col0 + g.x_mm.to_numpy() / sc.mm_per_px
+        y = np.interp(xt, st.nodes[:, 0], st.nodes[:, 1])
+        inner = (xt > xt[0] + 3) & (xt < xt[-1] - 3)
+        assert np.max(np.abs(y - yt)[inner]) < 0.3, k

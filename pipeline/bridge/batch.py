@@ -392,7 +392,7 @@ def experiments_table(rows: list[ManifestRow], tracked: dict, comparisons: dict,
         # the tracker's encapsulation (the shared measure, pipeline.geometry, on the tracked final frames);
         # the bridge's evaluation of it with the wet zone pinned at maximal spreading beside it
         r["encapsulation_observed"] = s.get("encapsulation")
-        r["encapsulation_observed_sim_rule"] = c.get("encapsulation_observed")
+        r["encapsulation_observed_sim_rule"] = c.get("encapsulation_observed_sim_rule")
         if r["series"] is None:
             r["series"] = series_of.get(row.id, row.series)
         r["status"] = errors.get(row.id, "ok" if c else "not run")

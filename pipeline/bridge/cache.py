@@ -17,7 +17,7 @@ from typing import Any
 
 from pipeline.errors import InputError
 
-CACHE_VERSION = 1
+CACHE_VERSION = 2
 #: files beside a video that are part of the recording (Photron headers)
 COMPANION_SUFFIXES = (".cih", ".cihx")
 

@@ -265,9 +265,10 @@ def compare_recording(job: dict) -> dict:
             warn.append({"stage": "bridge", "message": "the predicted final state flips within Delta +- "
                          f"{settings.sensitivity_sigma:g} sigma ({sensitivity['final_state']})"})
     if state_obs_rule is not None and state_obs_rule != s.get("final_state"):
-        warn.append({"stage": "bridge", "message": f"the tracker calls the final state {s.get('final_state')}, "
-                     f"the simulator's rule applied to the tracked shape {state_obs_rule} "
-                     f"(encapsulation {enc_obs:.3f}): the two stages' definitions disagree here"})
+        warn.append({"stage": "bridge", "message": f"the tracked final frames give {s.get('final_state')}, "
+                     f"the tracked final shape with the wet zone held at maximal spreading (as simulated) "
+                     f"gives {state_obs_rule} (encapsulation {enc_obs:.3f}): the contact lines moved after "
+                     "maximal spreading"})
     area = drop_area_mm2(radius, settings.area_rule)
     measured = s.get("spreading_max_mm")
     comp = {
@@ -288,7 +289,8 @@ def compare_recording(job: dict) -> dict:
         "spreading_law_scatter_mm": scatter,
         "final_state_observed": s.get("final_state"),
         "final_state_predicted": nominal.final_state,
-        "encapsulation_observed": enc_obs,
+        "encapsulation_observed": s.get("encapsulation"),
+        "encapsulation_observed_sim_rule": enc_obs,
         "final_state_observed_sim_rule": state_obs_rule,
         "encapsulation_predicted": float(nominal.encapsulation),
         "shape_error": err_shape,

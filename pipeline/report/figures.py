@@ -127,7 +127,7 @@ def _phase_line(sweep: pd.DataFrame, ex: pd.DataFrame, length: float, area: floa
                    color=STATE_COLOURS.get(st, "grey"), label=f"simulated grid: {st}")
     ax.axhline(threshold, color="k", ls=":", lw=1, label="encapsulation threshold")
     ycol = "encapsulation_observed" if "encapsulation_observed" in ex else "encapsulation_predicted"
-    scol = "final_state_observed_sim_rule" if "final_state_observed_sim_rule" in ex else "final_state_observed"
+    scol = "final_state_observed"
     if len(ex) and ycol in ex:
         for st, gg in ex.groupby(ex[scol].astype(str)):
             x = pd.to_numeric(gg["spreading_measured_over_l_ec"], errors="coerce")

@@ -30,7 +30,7 @@ def _track(args) -> int:
     s = res.summary
     print(f"{args.video}: R = {s['drop_radius_mm']:.4g} mm, U = {s['impact_velocity_m_s']:.4g} m/s, "
           f"impact at frame {s['impact_frame']:.2f}, Delta_max = {s['spreading_max_mm']:.4g} mm, "
-          f"final state {s['final_state']}; written to {args.out}")
+          f"final state {s['final_state']} (encapsulation {s['encapsulation']:.3f}); written to {args.out}")
     for w in s["warnings"]:
         print(f"warning: {w}")
     return 0

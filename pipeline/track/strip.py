@@ -312,6 +312,11 @@ def ridge_inside(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray, ha
     return np.where((best > sig) & inside, off, np.nan)
 
 
+#: below a strip node hidden on its support, this fraction of the strip's level or more means
+#: a mirror image or a black support (the node stays on the support)
+RESTING_DARK = 0.9
+
+
 def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
                  min_fraction: float = 0.15, thickness_hint: float | None = None) -> StripState | None:
     """Find the flat strip at rest in a feature map.
@@ -359,7 +364,6 @@ def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
         # the darkest row may lie in a shiny support's reflection, under the strip:
         # search again h/2 below the upper edge found
         y_guess = float(np.nanmedian(y_guess - top)) + 0.5 * float(thickness_hint)
-        half_guess = max(1.5, 0.5 * float(thickness_hint))
         nodes = np.column_stack([xs, np.full(w, y_guess)])
         top, bot, core, out_t, out_b = edges_along_normals(f, nodes, normals, half_guess, None, 4.0,
                                                           min_contrast=0.1)
@@ -423,6 +427,13 @@ def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
     sel = sel[np.isfinite(cy[sel])]
     if sel.size >= 2:
         a, b = np.polyfit(sel.astype(float), cy[sel], 1)
+        for _ in range(2):   # robust: columns hit by the drop, dust or a blurred end left out
+            r = cy[sel] - (a * sel + b)
+            keep = np.abs(r) <= 3.0 * 1.4826 * np.median(np.abs(r)) + 0.05
+            if keep.sum() < 2 or keep.all():
+                break
+            sel = sel[keep]
+            a, b = np.polyfit(sel.astype(float), cy[sel], 1)
     else:
         a, b = 0.0, yline
     # sub-pixel ends along the row
@@ -557,6 +568,15 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         if noise is not None:
             # hidden inside the drop's silhouette: dark on both sides, no clean edge
             hidden = ~np.isfinite(delta) & (np.minimum(o_t, o_b) > 0.7 * state.level)
+            if floor is not None and hidden.any():
+                # on the support, the drop above and, below, something as dark as the strip (a
+                # shiny support's mirror image, a black support): the strip stays where it lies
+                # until a gap shows under it
+                resting = hidden & ((floor[0] * nodes[:, 0] + floor[1]) - nodes[:, 1] < 1.0) \
+                    & (o_b > RESTING_DARK * state.level)
+                delta[resting] = 0.0
+                w[resting] = 0.3
+                hidden &= ~resting
             if hidden.any():
                 sgn = np.where(state.level > 0.5 * (o_t + o_b), 1.0, -1.0)[hidden]
                 r = ridge_inside(feature, nodes[hidden], q[hidden], half, sgn, noise)

@@ -624,7 +624,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
         warnings.append(f"a strip end is out of view in {len(ends_out)} frame(s) (first: {ends_out[0]})")
 
     # final state
-    final_state, enc, angle = _final_state(cont, strip_nodes, s.final_frames)
+    final_state, enc, angle = _final_state(cont, strip_nodes, s.final_frames, R_px)
     summary = {
         "drop_radius_mm": R_mm,
         "impact_velocity_m_s": U,
@@ -691,7 +691,7 @@ def _first_maximum(delta: np.ndarray, window: int) -> tuple[int, float]:
 
 
 def _liquid_centroid(nodes: np.ndarray, wet: np.ndarray, s_mid: float, s_nodes: np.ndarray,
-                     circle: tuple | None, fallback) -> tuple | None:
+                     circle: tuple | None, fallback) -> tuple[tuple | None, float]:
     """Centroid of the liquid region seen in a frame, image px.
 
     The region bounded by the wet part of the centreline (``wet``, from one
@@ -700,10 +700,11 @@ def _liquid_centroid(nodes: np.ndarray, wet: np.ndarray, s_mid: float, s_nodes: 
     (of the two arcs between the contact lines, the one whose middle lies
     farther along the strip's normal at the wet zone's middle, the side the
     drop sits on).  Without a circle: ``fallback`` (the centroid of the drop's
-    outline points).
+    outline points).  Returns (centroid, area of the region in px^2, NaN
+    without a circle).
     """
     if circle is None or not all(np.isfinite(circle)):
-        return fallback
+        return fallback, float("nan")
     cx, cy, r = circle
     a1 = math.atan2(wet[0, 1] - cy, wet[0, 0] - cx)
     a2 = math.atan2(wet[-1, 1] - cy, wet[-1, 0] - cx)
@@ -723,20 +724,24 @@ def _liquid_centroid(nodes: np.ndarray, wet: np.ndarray, s_mid: float, s_nodes: 
     n_arc = max(8, int(abs(sweep) * r / 2.0))
     ang = a2 + sweep * np.linspace(0.0, 1.0, n_arc + 1)[1:-1]
     arc = np.column_stack([cx + r * np.cos(ang), cy + r * np.sin(ang)])
-    c = polygon_centroid(np.vstack([wet, arc]))
-    return (float(c[0]), float(c[1])) if np.all(np.isfinite(c)) else fallback
+    poly = np.vstack([wet, arc])
+    c = polygon_centroid(poly)
+    x, y = poly[:, 0], poly[:, 1]
+    area = 0.5 * abs(float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)))
+    return ((float(c[0]), float(c[1])), area) if np.all(np.isfinite(c)) else (fallback, float("nan"))
 
 
-def _final_state(cont, strip_nodes, n_last: int) -> tuple[str, float, float]:
+def _final_state(cont, strip_nodes, n_last: int, radius_px: float) -> tuple[str, float, float]:
     """Open or encapsulated from the last frames with contact lines (see docs/track.md).
 
     The shared measure (:mod:`pipeline.geometry`): the angle swept by the wet
     part of the tracked centreline (between the tracked contact lines) around
     the centroid of the liquid region seen in the frame (:func:`_liquid_centroid`),
     over 2 pi, clipped to [0, 1]; its median over the last ``n_last`` frames
-    with a free-surface circle (among the last ``4 n_last`` contact frames;
-    none: the last ``n_last`` with the outline's centroid) is compared with
-    ``ENCAPSULATION_THRESHOLD``.  Returns (state,
+    whose region, closed by the free-surface circle, holds the drop's area
+    (pi ``radius_px``^2 within 25 %; among the last ``4 n_last`` contact
+    frames; none: the last ``n_last`` with the outline's centroid) is
+    compared with ``ENCAPSULATION_THRESHOLD``.  Returns (state,
     encapsulation, angle in degrees swept by the whole centreline around the
     drop's outline centroid, a diagnostic).
     """
@@ -755,9 +760,10 @@ def _final_state(cont, strip_nodes, n_last: int) -> tuple[str, float, float]:
         if not s2 > s1:
             continue
         wet = wet_polyline(nodes, s1, s2, s_nodes=s_nodes)
-        c = _liquid_centroid(nodes, wet, 0.5 * (s1 + s2), s_nodes, cr.circle, c_out)
-        found.append((encapsulation_of(wet, c), abs(angle_swept(nodes, c_out)) * 180.0 / np.pi,
-                      cr.circle is not None))
+        c, area = _liquid_centroid(nodes, wet, 0.5 * (s1 + s2), s_nodes, cr.circle, c_out)
+        # a region closed by a good free-surface circle holds the drop's area (pi R^2, within 25 %)
+        closed = bool(abs(area / (np.pi * radius_px ** 2) - 1.0) <= 0.25)
+        found.append((encapsulation_of(wet, c), abs(angle_swept(nodes, c_out)) * 180.0 / np.pi, closed))
         if len(found) >= 4 * n_last:
             break
     if not found:
