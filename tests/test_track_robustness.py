@@ -25,6 +25,7 @@ POINTS = [
     ("16 bit", "flat"),
     ("strip 3 px", "fold-open"),
     ("R 25 px", "fold-open"),
+    ("defocus 1.5 px + exposure 0.8", "flat"),
 ]
 
 

@@ -210,6 +210,9 @@ def main(argv: list[str] | None = None) -> int:
         tf, tc = truth_frames(sc), truth_centerline(sc)
         truth = truth_summary(sc, tf, op)
         rendered[name] = (sc, op, frames, tf, tc, truth)
+        if not rows:   # warm the compiled kernels once (not timed)
+            track_frames(frames, fps=sc.fps, strip_length_mm=sc.strip_length_mm, mm_per_px=sc.mm_per_px,
+                         full_scale=op.full_scale)
         t0 = time.perf_counter()
         res = track_frames(frames, fps=sc.fps, strip_length_mm=sc.strip_length_mm,
                            mm_per_px=sc.mm_per_px if sc.scale_given else None, gravity_m_s2=sc.gravity_m_s2,

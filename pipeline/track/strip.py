@@ -312,8 +312,11 @@ def ridge_inside(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray, ha
     return np.where((best > sig) & inside, off, np.nan)
 
 
-#: below a strip node hidden on its support, this fraction of the strip's level or more means
-#: a mirror image or a black support (the node stays on the support)
+#: a node hidden under the drop this close (px) to its rest line, with no gap (lower edge) under it,
+#: lies on the support (see update_strip)
+FLOOR_SNAP_PX = 1.0
+#: ... unless what lies below is this dark (fraction of the strip's level: a shiny support's mirror
+#: image, a black support): then it stays where it is
 RESTING_DARK = 0.9
 
 
@@ -565,18 +568,23 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         single = np.where(np.abs(single) <= single_max, single, np.nan)
         delta = np.where(both, c_both, single)
         w = np.where(both, 1.0, np.where(np.isfinite(single), 0.5, 0.0))
+        if floor is not None:
+            # near a dark support with no gap showing under the strip (no lower edge): it lies
+            # on the support (a gap would show the background; blurred, from about 1 px)
+            y_f = floor[0] * nodes[:, 0] + floor[1]
+            hidden_low = (y_f - nodes[:, 1] < FLOOR_SNAP_PX) & ~both & ~np.isfinite(bot) & ~np.isfinite(top) \
+                & (o_t > 0.7 * state.level)
+            # below it something as dark as the strip (a shiny support's mirror image, a black
+            # support): it stays where it lies until a gap shows under it
+            resting = hidden_low & (o_b > RESTING_DARK * state.level)
+            # a grey support: it lies on it (the matched filter's noise would walk it into the drop)
+            lying = hidden_low & ~resting & (o_b > 0.5 * state.level)
+            delta = np.where(lying, (nodes[:, 1] - y_f) / np.maximum(-q[:, 1], 0.5), delta)
+            delta = np.where(resting, 0.0, delta)
+            w = np.where(lying | resting, 0.5, w)
         if noise is not None:
             # hidden inside the drop's silhouette: dark on both sides, no clean edge
             hidden = ~np.isfinite(delta) & (np.minimum(o_t, o_b) > 0.7 * state.level)
-            if floor is not None and hidden.any():
-                # on the support, the drop above and, below, something as dark as the strip (a
-                # shiny support's mirror image, a black support): the strip stays where it lies
-                # until a gap shows under it
-                resting = hidden & ((floor[0] * nodes[:, 0] + floor[1]) - nodes[:, 1] < 1.0) \
-                    & (o_b > RESTING_DARK * state.level)
-                delta[resting] = 0.0
-                w[resting] = 0.3
-                hidden &= ~resting
             if hidden.any():
                 sgn = np.where(state.level > 0.5 * (o_t + o_b), 1.0, -1.0)[hidden]
                 r = ridge_inside(feature, nodes[hidden], q[hidden], half, sgn, noise)
