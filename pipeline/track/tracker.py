@@ -20,7 +20,7 @@ from pipeline.errors import InputError, MeasurementError, ParameterError, Pipeli
 from pipeline.geometry import angle_swept, classify, encapsulation_of, polygon_centroid, wet_polyline
 from pipeline.outputs import atomic_output_dir, write_json
 from pipeline.progress import progress as progress_bar
-from pipeline.track.contact import measure_contacts, project
+from pipeline.track.contact import contact_velocity, measure_contacts, project
 from pipeline.track.drop import Circle, fit_drop, rough_drop
 from pipeline.track.image import frame_quality, make_normalizer
 from pipeline.track.settings import TrackSettings
@@ -234,6 +234,22 @@ def _first_unreadable(rec, start: int, n: int) -> tuple[int, PipelineError] | No
     return None
 
 
+def _thickness_hint(rest: StripState | None, strip_thickness_mm: float | None, strip_length_mm: float | None,
+                    mm_per_px: float | None) -> float | None:
+    """The strip's thickness in px from the metadata, or None when it cannot be known.
+
+    With a scale: h / mm_per_px.  Without one: h / L times the strip's length
+    measured in the first frame.
+    """
+    if not strip_thickness_mm or strip_thickness_mm <= 0:
+        return None
+    if mm_per_px:
+        return float(strip_thickness_mm) / float(mm_per_px)
+    if rest is None or not strip_length_mm:
+        return None
+    return float(strip_thickness_mm) / float(strip_length_mm) * float(arc_length(rest.nodes)[-1])
+
+
 def _full_scale(frame: np.ndarray) -> float:
     if frame.dtype == np.uint8:
         return 255.0
@@ -334,6 +350,11 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
     F0 = norm(f0)
     H, W = F0.shape
     rest = measure_rest(F0)
+    hint = _thickness_hint(rest, strip_thickness_mm, strip_length_mm, mm_per_px)
+    if hint is not None:
+        # the known thickness tells a strip on a shiny support from the double band
+        # it makes with its reflection, and a defocused strip from its blur
+        rest = measure_rest(F0, thickness_hint=hint) or rest
     if rest is None:
         raise MeasurementError(f"no strip found in frame {first} (no long horizontal line of contrast)", source)
     half = 0.5 * rest.thickness
@@ -382,7 +403,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
     r_est = None
     contact_started = False
     s_mid = None
-    prev_contacts = None
+    prev_contacts = prev2_contacts = None
     n_contact = 0
     seed = None
     clipped_frames = []
@@ -492,13 +513,14 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
             rec_phase[i] = "contact"
             cr = measure_contacts(F, state.nodes, 0.5 * state.thickness, rim if rim else 0.8, s_mid, seed, r_est,
                                   s.contact_offsets_px, s.outlier_sigma, prev_contacts,
-                                  max_jump=None if n_contact < 3 else max(4.0, 0.25 * r_est))
+                                  max_jump=None if n_contact < 3 else max(4.0, 0.25 * r_est),
+                                  velocity=contact_velocity(prev_contacts, prev2_contacts))
             n_contact += 1
             if cr is None:
                 continue
             cont[i] = cr
             s_mid = 0.5 * (cr.s_left + cr.s_right)
-            prev_contacts = (cr.s_left, cr.s_right)
+            prev2_contacts, prev_contacts = prev_contacts, (cr.s_left, cr.s_right)
             if cr.centroid is not None:
                 seed = cr.centroid
     finally:
