@@ -154,3 +154,31 @@ def test_demo_final_state_and_encapsulation(rid):
     res = track_recording(demo / f"{rid}.avi")
     assert res.summary["final_state"] == truth["final_state_true"]
     assert abs(res.summary["encapsulation"] - float(np.median(e_true))) < 0.03
+
+
+
+@pytest.mark.parametrize("rid", ["r16_fast", "r16_faster"])
+def test_demo_closing_fold_dry_ends_inside_the_drop(rid):
+    """Demo closing folds (data/demo): in the last ~12 frames the strip's dry ends cross above the drop,
+    inside the rendered liquid cap's dark silhouette (no edge of their own there). They are carried by
+    continuity, not pulled onto the drop's outline: the centreline is within 5 px RMS of the truth in each
+    of the last 12 frames (r16_fast was 33-61 px at the last frame when the ends followed the outline)."""
+    from pathlib import Path
+
+    import pandas as pd
+
+    from pipeline.track import track_recording
+
+    demo = Path(__file__).resolve().parents[1] / "data" / "demo"
+    tc = pd.read_csv(demo / f"{rid}.truth_centerline.csv")
+    res = track_recording(demo / f"{rid}.avi")
+    px = res.summary["mm_per_px"]
+    cl = res.centerline
+    last = int(cl.frame.max())
+    assert last == int(tc.frame.max())
+    for k in range(last - 11, last + 1):
+        c, t = cl[cl.frame == k], tc[tc.frame == k]
+        xt = np.interp(c.s_mm, t.s_mm, t.x_mm)
+        zt = np.interp(c.s_mm, t.s_mm, t.z_mm)
+        rms = np.sqrt(np.mean((c.x_mm - xt) ** 2 + (c.z_mm - zt) ** 2)) / px
+        assert rms < 5.0, (k, rms)

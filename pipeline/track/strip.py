@@ -503,7 +503,8 @@ def find_ends(feature: np.ndarray, nodes: np.ndarray, level: float, search: floa
 def update_strip(feature: np.ndarray, state: StripState, search: float, iterations: int = 2,
                  smooth: float = 1.0, single_max: float = 1.5,
                  wet: tuple[float, float] | None = None,
-                 floor: tuple[float, float] | None = None, noise: float | None = None) -> StripState:
+                 floor: tuple[float, float] | None = None, noise: float | None = None,
+                 previous: np.ndarray | None = None) -> StripState:
     """Track the centreline into a new frame, starting from ``state``.
 
     Parameters
@@ -530,6 +531,10 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
     noise : float, optional
         Noise of the feature map; given, the strip is also followed where it
         lies inside the drop's silhouette (see :func:`ridge_inside`).
+    previous : ndarray, shape (M, 2), optional
+        The previous frame's centreline without the velocity prediction: the
+        shape a dry end hidden inside the drop's silhouette keeps (see
+        :func:`carry_hidden_ends`; default: ``state.nodes``).
 
     Returns
     -------
@@ -543,6 +548,8 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
     thickness = state.thickness
     thickness_clean = state.thickness_clean
     observed = 0.0
+    hidden_dry = np.zeros(m, bool)
+    seen_first = None
     for _ in range(iterations):
         _, q = tangents_normals(nodes)
         top, bot, _, o_t, o_b = edges_along_normals(feature, nodes, q, half, state.level, search)
@@ -585,6 +592,11 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         if noise is not None:
             # hidden inside the drop's silhouette: dark on both sides, no clean edge
             hidden = ~np.isfinite(delta) & (np.minimum(o_t, o_b) > 0.7 * state.level)
+            # the same off the support (on a dark support the strip is dark on both sides too):
+            # a dry end there is carried by continuity (carry_hidden_ends), and is not chased
+            off_floor = np.ones(m, bool) if floor is None else \
+                floor[0] * nodes[:, 0] + floor[1] - nodes[:, 1] > FLOOR_SNAP_PX
+            hidden_dry |= ~both & (np.minimum(o_t, o_b) > 0.7 * state.level) & off_floor
             if hidden.any():
                 sgn = np.where(state.level > 0.5 * (o_t + o_b), 1.0, -1.0)[hidden]
                 r = ridge_inside(feature, nodes[hidden], q[hidden], half, sgn, noise)
@@ -597,6 +609,8 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         w[-tip:] = 0.0
         delta = np.where(np.isfinite(delta), delta, 0.0)
         observed = float((w > 0).mean())
+        if seen_first is None:
+            seen_first = w > 0
         if observed < 0.05:
             return StripState(nodes=state.nodes.copy(), thickness=state.thickness, level=state.level,
                               length=state.length, observed=observed, thickness_clean=state.thickness_clean,
@@ -626,6 +640,13 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             # an end that moved by the whole search range is chased further
             el, er = find_ends(feature, nodes, state.level, search)
             el, er = float(np.clip(el, -search, search)), float(np.clip(er, -search, search))
+            if wet is not None:
+                # an end hidden in the drop's silhouette has no end of its own to find (it is carried)
+                s_nodes = np.linspace(0.0, state.length, m)
+                if np.count_nonzero(hidden_dry & (s_nodes < wet[0] - 2.0)) >= 2:
+                    el = 0.0
+                if np.count_nonzero(hidden_dry & (s_nodes > wet[1] + 2.0)) >= 2:
+                    er = 0.0
             t, _ = tangents_normals(nodes)
             chain = np.vstack([nodes[0] - el * t[0], nodes[1:-1], nodes[-1] + er * t[-1]])
             nodes = resample(chain, m)
@@ -633,6 +654,9 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
                 break
         if floor is not None:
             nodes[:, 1] = np.minimum(nodes[:, 1], floor[0] * nodes[:, 0] + floor[1])
+    if wet is not None and noise is not None and seen_first is not None:
+        nodes = carry_hidden_ends(nodes, state.nodes if previous is None else previous, hidden_dry, seen_first & ~hidden_dry,
+                                  np.linspace(0.0, state.length, m), wet)
     length = float(arc_length(nodes)[-1])
     held = False
     ref = state.rest_length
@@ -660,3 +684,81 @@ def hold_length(nodes: np.ndarray, length: float) -> np.ndarray:
     x[hi] = nodes[-1, 0] + (u[hi] - s[-1]) * t[-1, 0]
     y[hi] = nodes[-1, 1] + (u[hi] - s[-1]) * t[-1, 1]
     return np.column_stack([x, y])
+
+
+def carry_hidden_ends(nodes: np.ndarray, pred: np.ndarray, hidden: np.ndarray, clean: np.ndarray,
+                      s_nodes: np.ndarray, wet: tuple[float, float], min_hidden: int = 2,
+                      anchor_span: int = 8, meniscus: float = 4.0) -> np.ndarray:
+    """Dry ends hidden inside the drop's silhouette, carried by continuity.
+
+    A dry end (beyond the wet zone) with ``min_hidden`` or more nodes dark
+    on both sides (more than ``meniscus`` px beyond the wet zone: next to the
+    contact line the meniscus darkens the strip's side) has no edge of its
+    own: the only edges near it are the drop's outline.  The whole dry end,
+    up to the first node inward of it that is observed (an edge accepted)
+    and not hidden (the anchor), keeps the shape it had in the previous
+    frame: it is moved rigidly so that the anchor and the chain's tangent
+    there (over ``anchor_span`` nodes inward) match the new frame's
+    observation, i.e. it follows the observed motion of the strip next to
+    it.  The turning angles relative to the anchor and the
+    node spacing (arc length) are kept; nodes inside the wet zone are never
+    moved.
+
+    Parameters
+    ----------
+    nodes : ndarray, shape (M, 2)
+        The centreline observed in the new frame, px.
+    pred : ndarray, shape (M, 2)
+        The previous frame's centreline (same node count and spacing), px.
+    hidden : ndarray of bool, shape (M,)
+        Nodes dark on both sides without a clean two-edge observation.
+    clean : ndarray of bool, shape (M,)
+        Nodes observed in the new frame (an edge accepted) and not hidden.
+    s_nodes : ndarray, shape (M,)
+        Arc length of the nodes, px.
+    wet : (s_left, s_right)
+        Arc lengths of the wet zone (the previous frame's contact lines), px.
+    min_hidden : int
+        Fewest hidden dry nodes that make an end hidden.
+    anchor_span : int
+        Nodes inward of the anchor used for its tangent.
+    meniscus : float
+        Hidden nodes within this distance (px) of the wet zone do not count.
+
+    Returns
+    -------
+    ndarray, shape (M, 2): the centreline with its hidden dry ends carried.
+    """
+    out = nodes.copy()
+    m = nodes.shape[0]
+    for side in (0, 1):
+        if side == 0:
+            dry = np.nonzero(s_nodes < wet[0] - 2.0)[0]
+        else:
+            dry = np.nonzero(s_nodes > wet[1] + 2.0)[0][::-1]
+        if dry.size < min_hidden + 1:
+            continue
+        hid = np.nonzero(hidden[dry])[0]  # positions along the dry run, from the end inwards
+        # right at the contact line the meniscus darkens the strip's side: not the end hidden
+        far = (s_nodes[dry] < wet[0] - 2.0 - meniscus) if side == 0 else (s_nodes[dry] > wet[1] + 2.0 + meniscus)
+        hid = hid[far[hid]]
+        if hid.size < min_hidden:
+            continue
+        step = 1 if side == 0 else -1
+        k = int(dry[-1]) + step
+        while 0 <= k < m and not clean[k]:
+            k += step
+        if not 0 <= k < m:
+            continue
+        a = k
+        b = a + step * anchor_span
+        if not 0 <= b < m:
+            continue
+        t_new = out[b] - out[a]
+        t_old = pred[b] - pred[a]
+        ang = np.arctan2(t_new[1], t_new[0]) - np.arctan2(t_old[1], t_old[0])
+        c, s_ = np.cos(ang), np.sin(ang)
+        rot = np.array([[c, -s_], [s_, c]])
+        part = slice(0, a) if side == 0 else slice(a + 1, m)
+        out[part] = out[a] + (pred[part] - pred[a]) @ rot.T
+    return out

@@ -434,7 +434,8 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
                 pred = StripState(state.nodes + vel, state.thickness, state.level, state.length,
                                   thickness_clean=state.thickness_clean, rest_length=state.rest_length)
             new = update_strip(F, pred, s.search_px, s.strip_iterations if contact_started else 1, s.smooth_nodes,
-                               wet=prev_contacts, floor=(a_line, b_line + 0.05), noise=noise)
+                               wet=prev_contacts, floor=(a_line, b_line + 0.05), noise=noise,
+                               previous=state.nodes)
             if new.observed < 0.3:
                 lost_strip.append(i)
                 new = state  # keep the last good centreline
