@@ -234,20 +234,16 @@ def _first_unreadable(rec, start: int, n: int) -> tuple[int, PipelineError] | No
     return None
 
 
-def _thickness_hint(rest: StripState | None, strip_thickness_mm: float | None, strip_length_mm: float | None,
-                    mm_per_px: float | None) -> float | None:
-    """The strip's thickness in px from the metadata, or None when it cannot be known.
+def _thickness_hint(strip_thickness_mm: float | None, mm_per_px: float | None) -> float | None:
+    """The strip's thickness in px from the metadata (h / mm_per_px), or None.
 
-    With a scale: h / mm_per_px.  Without one: h / L times the strip's length
-    measured in the first frame.
+    Without a given scale there is no hint: h / L times the length measured in
+    the first frame was tried, and on blurred frames it made the rest line
+    worse (0.19 -> 0.81 px on the benchmark's defocused no-scale recording).
     """
-    if not strip_thickness_mm or strip_thickness_mm <= 0:
+    if not strip_thickness_mm or strip_thickness_mm <= 0 or not mm_per_px:
         return None
-    if mm_per_px:
-        return float(strip_thickness_mm) / float(mm_per_px)
-    if rest is None or not strip_length_mm:
-        return None
-    return float(strip_thickness_mm) / float(strip_length_mm) * float(arc_length(rest.nodes)[-1])
+    return float(strip_thickness_mm) / float(mm_per_px)
 
 
 def _full_scale(frame: np.ndarray) -> float:
@@ -350,7 +346,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
     F0 = norm(f0)
     H, W = F0.shape
     rest = measure_rest(F0)
-    hint = _thickness_hint(rest, strip_thickness_mm, strip_length_mm, mm_per_px)
+    hint = _thickness_hint(strip_thickness_mm, mm_per_px)
     if hint is not None:
         # the known thickness tells a strip on a shiny support from the double band
         # it makes with its reflection, and a defocused strip from its blur
