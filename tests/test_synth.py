@@ -104,14 +104,27 @@ def test_spreading_history_and_contacts():
     assert summ["impact_position_mm"] == pytest.approx(sc_ + 0.3 * d.max() / 2)
 
 
+def _shared_rule_on_truth_files(sc):
+    """The shared measure (pipeline.geometry) computed independently from the truth tables' last frame."""
+    from pipeline.geometry import encapsulation_of, wet_polyline
+    tf, tc = truth_frames(sc), truth_centerline(sc)
+    r = tf.iloc[-1]
+    c = tc[tc.frame == r.frame]
+    wet = wet_polyline(c[["x_mm", "z_mm"]].to_numpy(), r.contact_left_mm, r.contact_right_mm,
+                       s_nodes=c.s_mm.to_numpy())
+    return encapsulation_of(wet, (r.liquid_x_mm, r.liquid_z_mm))
+
+
 def test_fold_presets_final_state_by_construction():
+    # the arms-closing fold ("encapsulated"): the tips meet above the drop, but the short wet zone stays at
+    # the bottom, so by the shared rule (the wet strip's wrap) the truth is open
     enc = Scenario(fold="encapsulated", spreading_max_mm=3.4)
     t_end = (enc.n_frames - 1) / enc.fps
     assert enc.fold_angle(t_end) == pytest.approx(enc.final_fold_angle)
     ends = enc.centerline_mm(t_end, np.array([0.0, enc.strip_length_mm]))
     assert ends[0, 0] == pytest.approx(ends[1, 0], abs=1e-9)       # the tips meet above the drop
     assert ends[0, 1] == pytest.approx(ends[1, 1], abs=1e-9) and ends[0, 1] > 2 * enc.drop_radius_mm
-    assert enc.final_state_truth == "encapsulated"
+    assert enc.final_encapsulation < 0.6 and enc.final_state_truth == "open"
     op = Scenario(fold="open")
     ends = op.centerline_mm(t_end, np.array([0.0, op.strip_length_mm]))
     assert ends[1, 0] - ends[0, 0] > 2 * op.drop_radius_mm and op.final_state_truth == "open"
@@ -121,6 +134,54 @@ def test_fold_presets_final_state_by_construction():
     assert np.hypot(*np.diff(xz, axis=0).T).sum() == pytest.approx(op.strip_length_mm, rel=1e-6)
     # and its lowest point (the wet zone's middle) stays on the support line z = 0
     assert xz[:, 1].min() == pytest.approx(0.0, abs=1e-12)
+
+
+def test_preset_truth_states_follow_the_shared_rule():
+    from pipeline.geometry import ENCAPSULATION_THRESHOLD, classify
+    want = {"flat": (0.0, 0.6), "fold-open": (0.0, 0.6), "fold-encapsulated": (0.85, 1.0)}
+    for name, (lo, hi) in want.items():
+        sc = Scenario.preset(name, n_frames=90)
+        e = _shared_rule_on_truth_files(sc)
+        assert e == pytest.approx(sc.final_encapsulation, abs=1e-9), name
+        assert lo <= e <= hi, (name, e)
+        summ = truth_summary(sc, truth_frames(sc))
+        assert summ["encapsulation"] == pytest.approx(e, abs=1e-9)
+        assert summ["final_state"] == classify(e) == ("encapsulated" if e >= ENCAPSULATION_THRESHOLD else "open")
+    assert Scenario.preset("fold-encapsulated").final_state_truth == "encapsulated"
+
+
+def test_wrap_fold_wraps_the_wet_zone_around_the_drop():
+    sc = Scenario.preset("fold-encapsulated", n_frames=90)
+    assert sc.fold == "wrap"
+    t_end = (sc.n_frames - 1) / sc.fps
+    s1, s2 = sc.contacts_mm(t_end)
+    # the contact lines rise with the strip: the wet zone's ends stand above the drop's centre
+    cl = sc.centerline_mm(t_end, np.array([s1, s2]))
+    cap = sc.liquid(t_end, ds_mm=0.005)
+    g = cap.centroid(max_step=1e-4)
+    assert np.all(cl[:, 1] > g[1] + 0.5 * sc.drop_radius_mm)
+    # the truth stays self-consistent: inextensible strip, lowest point on the support, contact points on
+    # the strip's surface and on the cap, cap area exact
+    s = np.linspace(0, sc.strip_length_mm, 8001)
+    xz = sc.centerline_mm(t_end, s)
+    assert np.hypot(*np.diff(xz, axis=0).T).sum() == pytest.approx(sc.strip_length_mm, rel=1e-6)
+    assert xz[:, 1].min() == pytest.approx(0.0, abs=1e-12)
+    for p, c in zip((cap.wet[0], cap.wet[-1]), cl):
+        assert np.hypot(*(p - c)) == pytest.approx(sc.strip_thickness_mm / 2, rel=1e-5)
+        assert np.hypot(*(p - cap.center)) == pytest.approx(cap.radius, rel=1e-10)
+    assert cap.area == pytest.approx(sc.area_mm2, rel=1e-12)
+    assert shoelace(cap.polygon(max_step=1e-5)) == pytest.approx(sc.area_mm2, rel=1e-6)
+    # the arms (beyond the contact lines) keep apart: no crossing of the strip with itself
+    left, right = xz[s < s1], xz[s > s2]
+    assert left[:, 0].max() + sc.strip_thickness_mm < right[:, 0].min()
+    # the centreline stays smooth (tangent continuous) through the contact lines and the arm bends
+    tan = np.arctan2(*np.diff(xz, axis=0).T[::-1])
+    assert np.abs(np.diff(np.unwrap(tan))).max() < 0.01
+    # validation: a wet zone too short to wrap the drop is refused, naming the shared rule
+    with pytest.raises(ParameterError, match="too short to wrap"):
+        Scenario.preset("fold-encapsulated", spreading_max_mm=3.0)
+    with pytest.raises(ParameterError, match="leaves the strip open"):
+        Scenario.preset("fold-encapsulated", fold_angle_deg=80.0)
 
 
 def test_contact_points_lie_on_strip_and_cap():
@@ -396,6 +457,40 @@ def test_from_centerlines_follows_the_given_history():
     with pytest.raises(ParameterError, match="final_state"):
         Scenario.from_centerlines(times, s, xz, cl, cr, final_state="closed", drop_radius_mm=1.0,
                                   impact_velocity_m_s=1.0, fps=ref.fps)
+    # a caller's state that contradicts the shared rule on the last frame's truth is refused
+    assert sc.final_encapsulation == pytest.approx(_shared_rule_on_truth_files(sc), abs=1e-9)
+    assert sc.final_encapsulation < 0.6
+    with pytest.raises(ParameterError, match="contradicts the shared rule"):
+        Scenario.from_centerlines(times, s, xz, cl, cr, final_state="encapsulated", drop_radius_mm=1.0,
+                                  impact_velocity_m_s=1.0, fps=ref.fps, impact_time_s=ref.impact_time_s)
+
+
+def test_from_centerlines_state_checked_against_the_shared_rule():
+    """A wrapping history is accepted as encapsulated and refused as open; near the threshold a
+    contradiction is kept with a warning."""
+    ref = Scenario.preset("fold-encapsulated", n_frames=90)
+    times = np.arange(0, 90, 6) / ref.fps
+    s = np.linspace(0, ref.strip_length_mm, 161)
+    xz = np.stack([ref.centerline_mm(t, s) for t in times])
+    cl = np.array([ref.contacts_mm(t)[0] for t in times])
+    cr = np.array([ref.contacts_mm(t)[1] for t in times])
+    kw = dict(drop_radius_mm=1.0, impact_velocity_m_s=1.0, fps=ref.fps, impact_time_s=ref.impact_time_s)
+    sc = Scenario.from_centerlines(times, s, xz, cl, cr, final_state="encapsulated", **kw)
+    assert sc.final_encapsulation > 0.85 and sc.final_state_truth == "encapsulated"
+    with pytest.raises(ParameterError, match="contradicts the shared rule"):
+        Scenario.from_centerlines(times, s, xz, cl, cr, final_state="open", **kw)
+    # more liquid (5.5 mm^2) bulges out of the wrap and puts the last frame just below the threshold (within
+    # 0.05): the contradiction is warned about and the caller's state kept
+    from pipeline.geometry import ENCAPSULATION_THRESHOLD
+    with pytest.warns(UserWarning, match="contradicts the shared rule"):
+        sc = Scenario.from_centerlines(times, s, xz, cl, cr, final_state="encapsulated", liquid_area_mm2=5.5,
+                                       **kw)
+    assert ENCAPSULATION_THRESHOLD - 0.05 < sc.final_encapsulation < ENCAPSULATION_THRESHOLD
+    # a prescribed fold given a state against its truth is refused too
+    with pytest.raises(ParameterError, match="contradicts the shared rule"):
+        Scenario(fold="open", final_state="encapsulated")
+    assert Scenario(fold="open", final_state="open").final_state_truth == "open"
+    assert sc.final_state_truth == "encapsulated"
 
 
 def test_conditions_grid_covers_every_combination():
@@ -406,7 +501,7 @@ def test_conditions_grid_covers_every_combination():
     for point, sc, op in pts:
         assert sc.drop_radius_mm / sc.mm_per_px == pytest.approx(point["drop_radius_px"])
         assert op.noise == point["noise"]
-        assert sc.fold == ("none" if point["preset"] == "flat" else "encapsulated")
+        assert sc.fold == ("none" if point["preset"] == "flat" else "wrap")
     with pytest.raises(ParameterError, match="unknown grid axis"):
         list(conditions_grid(colour=[1]))
 

@@ -35,6 +35,15 @@ def test_synth_writes_video_metadata_and_truth(tmp_path, capsys):
     assert TRUTH_KEYS <= set(truth)
     assert truth["drop_radius_mm"] == 0.9 and truth["impact_velocity_m_s"] == 1.2
     assert truth["final_state"] == "open"
+    # the state is the shared rule on the written truth's last frame (not a label)
+    from pipeline.geometry import classify, encapsulation_of, wet_polyline
+    fr = pd.read_csv(tmp_path / "drop07.truth_frames.csv").iloc[-1]
+    cl_ = pd.read_csv(tmp_path / "drop07.truth_centerline.csv")
+    cl_ = cl_[cl_.frame == fr.frame]
+    wet_ = wet_polyline(cl_[["x_mm", "z_mm"]].to_numpy(), fr.contact_left_mm, fr.contact_right_mm,
+                        s_nodes=cl_.s_mm.to_numpy())
+    e = encapsulation_of(wet_, (fr.liquid_x_mm, fr.liquid_z_mm))
+    assert truth["encapsulation"] == pytest.approx(e, abs=1e-6) and classify(e) == truth["final_state"]
     assert truth["impact_time_s"] == pytest.approx(truth["impact_frame"] / 10000.0)
     frames = pd.read_csv(tmp_path / "drop07.truth_frames.csv")
     assert {"frame", "time_s", "drop_x_mm", "drop_z_mm", "contact_left_mm", "contact_right_mm",

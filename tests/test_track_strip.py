@@ -114,3 +114,53 @@ def test_strip_stays_on_a_shiny_support_under_the_drop():
         y = np.interp(xt, st.nodes[:, 0], st.nodes[:, 1])
         inner = (xt > xt[0] + 3) & (xt < xt[-1] - 3)
         assert np.max(np.abs(y - yt)[inner]) < 0.3, k
+
+
+def _blurred(fine: np.ndarray, k: int, sigma: float, noise: float, seed: int) -> np.ndarray:
+    """Area-average a k-times supersampled map to pixels, blur (sigma px), add seeded noise."""
+    from scipy.ndimage import gaussian_filter
+    h, w = fine.shape[0] // k, fine.shape[1] // k
+    img = fine.reshape(h, k, w, k).mean(axis=(1, 3))
+    img = gaussian_filter(img, sigma)
+    return (img + np.random.default_rng(seed).normal(0.0, noise, img.shape)).astype(np.float32)
+
+
+@pytest.mark.parametrize("gap", [0.0, 2.5, 4.0])
+def test_gap_lift_under_the_drop_on_a_defocused_grey_support(gap):
+    """Strip (4 px, level 0.8) under the drop (0.85) above a grey support (0.6), lifted by a bright gap
+    of ``gap`` px, blurred 1.5 px: resting on it (no gap) gives no lift; lifted, the centre offset from
+    its rest line is found within 0.2 px (the lower edge half-way between the gap's background level and
+    the strip's local level)."""
+    from pipeline.track.strip import gap_lift
+    k = 8
+    yy = (np.arange(60 * k) + 0.5) / k - 0.5          # pixel-centre coordinates of the fine grid
+    top_support, h = 40.0 - 0.5, 4.0
+    low = top_support - gap                               # strip's lower edge
+    col = np.where(yy >= top_support, 0.6, np.where(yy >= low, 0.0, np.where(yy >= low - h, 0.8, 0.85)))
+    fine = np.repeat(col[:, None], 40 * k, axis=1)
+    F = _blurred(fine, k, 1.5, 0.01, seed=int(10 * gap))
+    rest_y = top_support - 0.5 * h
+    nodes = np.column_stack([np.arange(10.0, 30.0), np.full(20, rest_y)])
+    normals = np.tile([0.0, -1.0], (20, 1))
+    off = gap_lift(F, nodes, normals, 0.5 * h, 0.8, 6.0, 0.01)
+    if gap == 0.0:
+        assert np.isnan(off).all()
+    else:
+        assert np.isfinite(off).all()
+        assert np.max(np.abs(off - gap)) < 0.2, off
+
+
+def test_end_of_a_defocused_strip_at_the_half_way_of_the_local_level():
+    """A thin strip (3 px, level 0.8) ending at column 60.3, blurred 1.5 px: its blurred level is below
+    0.8, so the half-way of 0.8 would put the end inside; with the level measured inside the end the
+    end is within 0.15 px of the truth (both ends, given the chain's end nodes 2 px short)."""
+    from pipeline.track.strip import find_ends
+    k = 8
+    yy = (np.arange(60 * k) + 0.5) / k - 0.5
+    xx = (np.arange(120 * k) + 0.5) / k - 0.5
+    x0, x1, yc = 20.6, 60.3, 30.2
+    fine = 0.8 * ((np.abs(yy - yc) < 1.5)[:, None] & ((xx > x0) & (xx < x1))[None, :])
+    F = _blurred(fine.astype(float), k, 1.5, 0.005, seed=1)
+    nodes = np.column_stack([np.linspace(x0 + 2, x1 - 2, 30), np.full(30, yc)])
+    el, er = find_ends(F, nodes, 0.8, 6.0)
+    assert abs(el - 2.0) < 0.15 and abs(er - 2.0) < 0.15, (el, er)

@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline.errors import ParameterError
+from pipeline.geometry import ENCAPSULATION_THRESHOLD
 from pipeline.outputs import write_json, write_text
 from pipeline.progress import progress
 from pipeline.synth.optics import Optics
@@ -84,6 +85,8 @@ def truth_summary(scenario: Scenario, frames: pd.DataFrame, optics: Optics | Non
         "spreading_max_mm": d_max,
         "impact_position_mm": pos,
         "final_state": sc.final_state_truth,
+        "encapsulation": sc.final_encapsulation,
+        "encapsulation_threshold": ENCAPSULATION_THRESHOLD,
         "mm_per_px": sc.mm_per_px,
         "strip_length_mm": sc.strip_length_mm,
         "strip_thickness_mm": sc.strip_thickness_mm,

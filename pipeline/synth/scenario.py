@@ -10,6 +10,7 @@ at rest it lies on the support, so the flat centreline is at z = 0, its upper
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Callable
@@ -18,15 +19,23 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from pipeline.errors import ParameterError
+from pipeline.geometry import ENCAPSULATION_THRESHOLD, classify, encapsulation_of, wet_polyline
 from pipeline.synth.geometry import Cap, build_cap
 
-FOLDS = ("none", "open", "encapsulated", "given")
+FOLDS = ("none", "open", "encapsulated", "wrap", "given")
+
+#: final wet half-angle of the "wrap" fold (the strip wraps the drop), degrees
+WRAP_ANGLE_DEG = 162.0
+#: radius of the dry arms' outward bend in the "wrap" fold, as a fraction of the wet zone's radius
+WRAP_ARM_BEND = 0.25
+#: a caller's final state may contradict the shared rule by this much (encapsulation) with a warning only
+STATE_TOLERANCE = 0.05
 
 #: Named scenarios (``Scenario.preset``, ``pipeline synth --preset``): field overrides.
 PRESETS = {
     "flat": dict(fold="none"),
     "fold-open": dict(fold="open"),
-    "fold-encapsulated": dict(fold="encapsulated", spreading_max_mm=6.0, spreading_relax=0.0),
+    "fold-encapsulated": dict(fold="wrap", spreading_max_mm=6.0, spreading_relax=0.0),
 }
 
 
@@ -156,11 +165,15 @@ class Scenario:
     liquid_area_mm2 : float or None
         Area of the liquid in the image plane; None: pi R^2.
     fold : str
-        "none" (flat strip), "open" or "encapsulated" (prescribed folding), or
-        "given" (a :class:`CenterlineHistory`, see :meth:`from_centerlines`).
+        "none" (flat strip), "open", "wrap" (the wet zone wraps the drop) or
+        "encapsulated" (straight arms closing over the drop) (prescribed
+        folding), or "given" (a :class:`CenterlineHistory`, see
+        :meth:`from_centerlines`).  The fold's name does not set the final
+        state: see :attr:`final_state_truth`.
     fold_angle_deg : float or None
-        Final tangent angle of the arms (prescribed folds); None: 55 degrees for
-        "open", the angle at which the arm tips meet for "encapsulated".
+        Final tangent angle at the contact lines (prescribed folds); None: 55
+        degrees for "open", :data:`WRAP_ANGLE_DEG` for "wrap", the angle at
+        which the arm tips meet for "encapsulated".
     fold_start_s, fold_duration_s : float
         The fold angle rises smoothly (smoothstep) from 0 after
         impact + fold_start_s, over fold_duration_s.
@@ -170,7 +183,8 @@ class Scenario:
     scale_given : bool
         False: the metadata sidecar leaves out mm_per_px.
     final_state : str or None
-        "open" / "encapsulated"; derived for prescribed folds, required for "given".
+        "open" / "encapsulated"; required for "given" (checked against the
+        shared rule), otherwise leave None: derived from the truth.
     n_truth_nodes : int
         Evenly spaced nodes of the truth centreline.
     history : CenterlineHistory or None
@@ -253,7 +267,7 @@ class Scenario:
             raise ParameterError(f"fold_angle_deg must be in [0, 180), got {self.fold_angle_deg!r}", source=src)
         if not (self.fold_start_s >= 0):
             raise ParameterError("fold_start_s must be >= 0", source=src)
-        if self.fold in ("open", "encapsulated"):
+        if self.fold in ("open", "encapsulated", "wrap"):
             t_end = self.impact_time_s + self.fold_start_s + self.fold_duration_s
             if t_end > (self.n_frames - 1) / self.fps:
                 raise ParameterError(f"the fold ends at {t_end * self.fps:.1f} frames, after the last frame; "
@@ -288,6 +302,8 @@ class Scenario:
             if self.fold == "encapsulated" and self.fold_angle_deg < meet:
                 raise ParameterError(f"fold 'encapsulated' with fold_angle_deg {self.fold_angle_deg} leaves the "
                                      f"strip open (the arm tips meet at {meet:.1f} degrees)", source=src)
+        if self.fold == "wrap":
+            self._check_wrap(src)
         col0, row0 = self.origin_px
         L_px = self.strip_length_mm / self.mm_per_px
         if col0 < 1 or col0 + L_px > self.width_px - 2:
@@ -296,6 +312,8 @@ class Scenario:
         if row0 + h_px / 2 > self.height_px - 2 or row0 - h_px / 2 < 1:
             raise ParameterError(f"the strip row {row0:.1f} is outside an image {self.height_px} px high",
                                  source=src)
+        if self.final_state is not None:
+            self._check_state("synth centerline history" if self.fold == "given" else src)
 
     @classmethod
     def from_centerlines(cls, times_s, s_mm, xz_mm, contact_left_mm, contact_right_mm, *, final_state: str,
@@ -345,11 +363,12 @@ class Scenario:
             n_frames = int(np.floor(t[-1] * fps + 1e-9)) + 1
         sc = 0.5 * (cl[first] + cr[first])
         d_max = float(np.nanmax(cr - cl))
-        return cls(fps=float(fps), n_frames=int(n_frames), strip_length_mm=float(s[-1]),
-                   drop_radius_mm=float(drop_radius_mm), impact_velocity_m_s=float(impact_velocity_m_s),
-                   impact_frame=float(impact_time_s * fps), impact_position_mm=float(sc),
-                   spreading_max_mm=d_max, liquid_area_mm2=liquid_area_mm2, fold="given",
-                   final_state=final_state, history=hist, **kw)
+        out = cls(fps=float(fps), n_frames=int(n_frames), strip_length_mm=float(s[-1]),
+                  drop_radius_mm=float(drop_radius_mm), impact_velocity_m_s=float(impact_velocity_m_s),
+                  impact_frame=float(impact_time_s * fps), impact_position_mm=float(sc),
+                  spreading_max_mm=d_max, liquid_area_mm2=liquid_area_mm2, fold="given",
+                  final_state=final_state, history=hist, **kw)
+        return out
 
     @classmethod
     def preset(cls, name: str, **changes) -> "Scenario":
@@ -358,6 +377,21 @@ class Scenario:
             raise ParameterError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}",
                                  source="synth scenario")
         return cls(**{**PRESETS[name], **changes})
+
+    def _check_state(self, src: str) -> None:
+        """A caller-given final_state must agree with the shared rule on the last frame's truth.
+
+        Refused beyond :data:`STATE_TOLERANCE` of the threshold, kept with a
+        UserWarning within it.
+        """
+        e = self.final_encapsulation
+        if not math.isfinite(e) or classify(e) == self.final_state:
+            return
+        msg = (f"final_state {self.final_state!r} contradicts the shared rule on the last frame's truth "
+               f"(encapsulation {e:.3f}, threshold {ENCAPSULATION_THRESHOLD}: {classify(e)!r})")
+        if abs(e - ENCAPSULATION_THRESHOLD) > STATE_TOLERANCE:
+            raise ParameterError(msg, source=src)
+        warnings.warn(msg + "; kept, as it lies within the tolerance of the threshold", UserWarning, stacklevel=4)
 
     def replace(self, **changes) -> "Scenario":
         """A copy with some fields changed (validated again)."""
@@ -389,10 +423,60 @@ class Scenario:
 
     @property
     def final_state_truth(self) -> str:
-        """"open" or "encapsulated"."""
+        """"open" or "encapsulated": the shared rule (pipeline.geometry.classify) on the last frame's truth.
+
+        A caller-given ``final_state`` (centreline histories) is kept; it was
+        checked against the rule when the scenario was built.
+        """
         if self.final_state is not None:
             return self.final_state
-        return "encapsulated" if self.fold == "encapsulated" else "open"
+        e = self.final_encapsulation
+        return classify(e) if math.isfinite(e) else "open"
+
+    @cached_property
+    def final_encapsulation(self) -> float:
+        """Encapsulation (pipeline.geometry) of the last frame's truth; NaN if the drop has not landed.
+
+        The wet part of the truth centreline (``n_truth_nodes`` nodes) between
+        the contact lines, around the area centroid of the liquid region (the
+        wet surface closed by the circular cap holding the liquid area), as in
+        the truth files.
+        """
+        return self.encapsulation_at((self.n_frames - 1) / self.fps)
+
+    def encapsulation_at(self, t: float) -> float:
+        """Encapsulation (pipeline.geometry) of the truth at time t; NaN before impact."""
+        s1, s2 = self.contacts_mm(t)
+        if not np.isfinite(s1):
+            return math.nan
+        s = np.linspace(0.0, self.strip_length_mm, self.n_truth_nodes)
+        wet = wet_polyline(self.centerline_mm(t, s), s1, s2, s_nodes=s)
+        cap = self.liquid(t, ds_mm=0.25 * self.mm_per_px)
+        return encapsulation_of(wet, cap.centroid(max_step=0.01 * self.mm_per_px))
+
+    def _check_wrap(self, src: str) -> None:
+        """The "wrap" fold must end encapsulated by the shared rule, its arms clear of each other."""
+        th = self.final_fold_angle
+        if not (math.pi / 2 < th < math.pi):
+            raise ParameterError(f"fold 'wrap' needs fold_angle_deg in (90, 180), got {math.degrees(th):.1f}: "
+                                 "below 90 degrees it leaves the strip open", source=src)
+        t_end = (self.n_frames - 1) / self.fps
+        s1, s2 = self.contacts_mm(t_end)
+        half = 0.5 * (s2 - s1)
+        rho = half / th
+        r_a = WRAP_ARM_BEND * rho
+        bend = min(min(s1, self.strip_length_mm - s2), (th - math.pi / 2) * r_a)
+        inner = rho * math.sin(th) - r_a * (math.sin(th) - math.sin(th - bend / r_a)) - self.strip_thickness_mm / 2
+        if inner <= self.strip_thickness_mm / 2:
+            raise ParameterError(f"fold 'wrap' with a final angle of {math.degrees(th):.1f} degrees brings the "
+                                 "arms onto each other; use a smaller fold_angle_deg", source=src)
+        e = self.final_encapsulation
+        if not (e >= ENCAPSULATION_THRESHOLD):
+            raise ParameterError(f"fold 'wrap' ends with encapsulation {e:.3f} < {ENCAPSULATION_THRESHOLD} "
+                                 f"(pipeline.geometry): a wet zone of {s2 - s1:.2f} mm is too short to wrap "
+                                 f"{self.area_mm2:.3g} mm^2 of liquid; raise spreading_max_mm (about "
+                                 f"{2 * math.pi * 0.95 * math.sqrt(self.area_mm2 / math.pi):.2f} mm or more)",
+                                 source=src)
 
     @cached_property
     def final_fold_angle(self) -> float:
@@ -407,6 +491,8 @@ class Scenario:
             return math.radians(self.fold_angle_deg)
         if self.fold == "open":
             return math.radians(55.0)
+        if self.fold == "wrap":
+            return math.radians(WRAP_ANGLE_DEG)
         return self._tips_meet_angle()
 
     def _tips_meet_angle(self) -> float:
@@ -491,7 +577,17 @@ class Scenario:
         z = (1.0 - np.cos(kappa * uc)) / kappa
         ang = kappa * uc
         rest = u - uc
-        return np.column_stack([x + rest * np.cos(ang), z + rest * np.sin(ang)])
+        if self.fold != "wrap" or th <= math.pi / 2:
+            return np.column_stack([x + rest * np.cos(ang), z + rest * np.sin(ang)])
+        # "wrap" past 90 degrees: each dry arm bends outward (radius r_a) until it is vertical, then runs
+        # straight up, so the arms rise clear of each other above the wrapped drop
+        r_a = WRAP_ARM_BEND / kappa
+        r = np.abs(rest)
+        rb = np.minimum(r, (th - math.pi / 2) * r_a)
+        dx = r_a * (math.sin(th) - np.sin(th - rb / r_a))
+        dz = r_a * (np.cos(th - rb / r_a) - math.cos(th)) + (r - rb)
+        sgn = np.sign(u)
+        return np.column_stack([x + sgn * dx, z + dz])
 
     def drop_center_mm(self, t: float) -> np.ndarray:
         """Centre (x, z) of the falling disc at time t (the flight law, valid before impact), mm."""

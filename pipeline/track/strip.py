@@ -312,9 +312,76 @@ def ridge_inside(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray, ha
     return np.where((best > sig) & inside, off, np.nan)
 
 
+def gap_lift(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray, half: float, level: float,
+             search: float, noise: float | None, step: float = 0.25) -> np.ndarray:
+    """Centre offset of a strip lifted just off the support, from the gap under it.
+
+    Along each normal (positive: away from the support) the gap is the
+    lowest feature level from 3 px below the node to 1 px above it (further
+    up it would be a gap above the strip, at the drop's outline); the strip is the highest
+    level within a thickness beyond it, the support the highest within 3 px
+    short of it.  The gap counts when it is below both the support and the strip by a contrast above the noise;
+    the lower edge is then the half-way crossing between the gap's and the
+    strip's local levels, and the centre lies half a thickness beyond.
+
+    Parameters
+    ----------
+    feature : ndarray, shape (H, W)
+    nodes, normals : ndarray, shape (M, 2)
+        Nodes near the support (x, y px) and unit normals pointing away from it.
+    half : float
+        Half thickness, px.
+    level : float
+        Strip core level (sets the contrast floor).
+    search : float
+        Furthest centre offset accepted, px.
+    noise : float or None
+        Feature-map noise per pixel.
+
+    Returns
+    -------
+    ndarray, shape (M,)
+        Centre offsets along the normals, px; NaN where no gap shows.
+    """
+    m = nodes.shape[0]
+    if m == 0:
+        return np.empty(0)
+    u = np.arange(-6.0, 3.0 + 2 * half + 2.0 + step / 2, step)
+    px = nodes[:, 0:1] + normals[:, 0:1] * u[None, :]
+    py = nodes[:, 1:2] + normals[:, 1:2] * u[None, :]
+    prof = sample(feature, px, py, fill=0.0)
+    thr = max(0.15 * level, 5.0 * (noise or 0.0))
+    out = np.full(m, np.nan)
+    gwin = (u >= -3.0) & (u <= 1.0)
+    for r in range(m):
+        p = prof[r]
+        jg = int(np.argmin(np.where(gwin, p, np.inf)))
+        beyond = (u > u[jg]) & (u <= u[jg] + 2 * half + 2.0)
+        if not beyond.any():
+            continue
+        strip_lvl = float(p[beyond].max())
+        below = (u < u[jg]) & (u >= u[jg] - 3.0)
+        floor_lvl = float(p[below].max())
+        if strip_lvl - p[jg] < thr or floor_lvl - p[jg] < thr:
+            continue
+        mid = 0.5 * strip_lvl if p[jg] < 0.5 * strip_lvl else 0.5 * (p[jg] + strip_lvl)
+        j = jg + 1
+        while j < u.size and p[j] < mid:
+            j += 1
+        if j >= u.size:
+            continue
+        f = (mid - p[j - 1]) / (p[j] - p[j - 1]) if p[j] != p[j - 1] else 0.5
+        c = u[j - 1] + f * step + half
+        if c <= search:
+            out[r] = c
+    return out
+
+
 #: a node hidden under the drop this close (px) to its rest line, with no gap (lower edge) under it,
 #: lies on the support (see update_strip)
 FLOOR_SNAP_PX = 1.0
+#: nodes either side of a stretch lifted off the support (see gap_lift) left to the interpolation
+GAP_MARGIN_NODES = 2
 #: ... unless what lies below is this dark (fraction of the strip's level: a shiny support's mirror
 #: image, a black support): then it stays where it is
 RESTING_DARK = 0.9
@@ -470,8 +537,9 @@ def find_ends(feature: np.ndarray, nodes: np.ndarray, level: float, search: floa
     """How far each end of the line lies beyond the chain's end nodes, px.
 
     Samples along the tangent from a few px inside each end to ``search`` px
-    beyond it; the end is the half-way crossing between the line's level and
-    the level beyond.
+    beyond it; the end is the half-way crossing between the line's level
+    (measured 2.5 to 6 px inside the end where the end stands against the
+    background, ``level`` elsewhere) and the level beyond.
 
     Returns
     -------
@@ -483,7 +551,13 @@ def find_ends(feature: np.ndarray, nodes: np.ndarray, level: float, search: floa
         u = np.arange(-6.0, search + 6.0, step)
         vals = sample(feature, end[0] + tan[0] * u, end[1] + tan[1] * u, fill=0.0)
         outside = float(np.median(vals[u > search + 3]))
-        mid = 0.5 * (level + outside)
+        # the line's level measured locally, a few px inside the end (blur lowers a thin
+        # strip's level below the core level; a global level would put the end inside),
+        # where the end stands clear against the background (not inside the drop's silhouette)
+        local = float(np.median(vals[(u >= -6.0) & (u <= -2.5)]))
+        clear = outside < 0.3 * level and local > 0.5 * level
+        lvl = local if clear else level
+        mid = 0.5 * (lvl + outside)
         inside = u <= 0
         if not (vals[inside] > mid).any():
             out.append(0.0)
@@ -586,6 +660,27 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             resting = hidden_low & (o_b > RESTING_DARK * state.level)
             # a grey support: it lies on it (the matched filter's noise would walk it into the drop)
             lying = hidden_low & ~resting & (o_b > 0.5 * state.level)
+            on = lying
+            if on.any():
+                # a gap opening under it (brighter than both what lies below and the strip,
+                # blurred to a dip) lifts it: its lower edge is the half-way level between the gap
+                # and the strip, both measured locally on the profile
+                gi = np.flatnonzero(on)
+                g = gap_lift(feature, nodes[gi], q[gi], half, state.level, search, noise)
+                lifted = np.zeros(m, bool)
+                lifted[gi[np.isfinite(g)]] = True
+                delta[lifted] = g[np.isfinite(g)]
+                w[lifted] = 0.5
+                # next to a lifted stretch a gap thinner than the noise may still be open: those
+                # nodes are left to the interpolation rather than pinned to the support
+                near = np.convolve(lifted.astype(float), np.ones(2 * GAP_MARGIN_NODES + 1), "same") > 0
+                lying &= ~lifted
+                resting &= ~lifted
+                free = (lying | resting) & near
+                lying &= ~free
+                resting &= ~free
+                w[free] = 0.0
+                delta[free] = 0.0
             delta = np.where(lying, (nodes[:, 1] - y_f) / np.maximum(-q[:, 1], 0.5), delta)
             delta = np.where(resting, 0.0, delta)
             w = np.where(lying | resting, 0.5, w)
