@@ -26,6 +26,8 @@ POINTS = [
     ("strip 3 px", "fold-open"),
     ("R 25 px", "fold-open"),
     ("defocus 1.5 px + exposure 0.8", "flat"),
+    ("defocus 1.5 px + exposure 0.8", "fold-open"),
+    ("reflective + dust + vignetting", "fold-open"),
 ]
 
 

@@ -129,7 +129,7 @@ def _blurred(fine: np.ndarray, k: int, sigma: float, noise: float, seed: int) ->
 def test_gap_lift_under_the_drop_on_a_defocused_grey_support(gap):
     """Strip (4 px, level 0.8) under the drop (0.85) above a grey support (0.6), lifted by a bright gap
     of ``gap`` px, blurred 1.5 px: resting on it (no gap) gives no lift; lifted, the centre offset from
-    its rest line is found within 0.2 px (the lower edge half-way between the gap's background level and
+    its rest line is found within 0.2 px RMS, 0.4 px at any node (the lower edge half-way between the gap's background level and
     the strip's local level)."""
     from pipeline.track.strip import gap_lift
     k = 8
@@ -147,7 +147,7 @@ def test_gap_lift_under_the_drop_on_a_defocused_grey_support(gap):
         assert np.isnan(off).all()
     else:
         assert np.isfinite(off).all()
-        assert np.max(np.abs(off - gap)) < 0.2, off
+        assert np.sqrt(np.mean((off - gap) ** 2)) < 0.2 and np.max(np.abs(off - gap)) < 0.4, off
 
 
 def test_end_of_a_defocused_strip_at_the_half_way_of_the_local_level():

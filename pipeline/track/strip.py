@@ -318,11 +318,15 @@ def gap_lift(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray, half: 
 
     Along each normal (positive: away from the support) the gap is the
     lowest feature level from 3 px below the node to 1 px above it (further
-    up it would be a gap above the strip, at the drop's outline); the strip is the highest
-    level within a thickness beyond it, the support the highest within 3 px
-    short of it.  The gap counts when it is below both the support and the strip by a contrast above the noise;
-    the lower edge is then the half-way crossing between the gap's and the
-    strip's local levels, and the centre lies half a thickness beyond.
+    up it would be a gap above the strip, at the drop's outline); the strip
+    is the highest level within a thickness beyond it, the support the
+    highest within 3 px short of it.  The gap counts when it is below both
+    the support and the strip by a contrast above the noise.  The lower edge
+    is then the half-way crossing between the background level (0, which a
+    resolved gap reaches) and the strip's local level or, where blur fills a
+    gap narrower than itself, between the gap's and the strip's local levels
+    (then the lift comes out up to ~1 px high for that frame, until the edge
+    search sees the gap); the centre lies half a thickness beyond.
 
     Parameters
     ----------
@@ -380,11 +384,11 @@ def gap_lift(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray, half: 
 #: a node hidden under the drop this close (px) to its rest line, with no gap (lower edge) under it,
 #: lies on the support (see update_strip)
 FLOOR_SNAP_PX = 1.0
-#: nodes either side of a stretch lifted off the support (see gap_lift) left to the interpolation
-GAP_MARGIN_NODES = 2
 #: ... unless what lies below is this dark (fraction of the strip's level: a shiny support's mirror
 #: image, a black support): then it stays where it is
 RESTING_DARK = 0.9
+#: nodes either side of a stretch lifted off the support (see gap_lift) left to the interpolation
+GAP_MARGIN_NODES = 2
 
 
 def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
