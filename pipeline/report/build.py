@@ -21,6 +21,7 @@ import pandas as pd
 from pipeline.errors import MeasurementError
 from pipeline.outputs import atomic_output_dir
 from pipeline.report import figures as F
+from pipeline.report.figures import _num
 from pipeline.report.overlay import estimate_origin_px, mm_to_px
 from pipeline.report.html import esc, fmt, img, page, table
 
@@ -237,12 +238,6 @@ def _card(P: _Page, rid: str, run_dir: Path, row: pd.Series, comp: dict | None) 
     return "".join(parts)
 
 
-def _num(v) -> float:
-    try:
-        x = float(v)
-    except (TypeError, ValueError):
-        return float("nan")
-    return x
 
 
 def write_report(run_dir: str | Path, title: str = "Drop impact on elastic strips",
