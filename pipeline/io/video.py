@@ -287,7 +287,6 @@ def write_avi(path: Path, frames, fps: float, bit_depth: int = 8, codec: str = "
     The frame rate is written into the AVI header as an exact rational
     (ffmpeg's AVI muxer would round high rates to 600 fps).
     """
-    import imageio_ffmpeg
     if bit_depth != 8:
         raise ParameterError(f"AVI is written with 8 bit only (got bit_depth={bit_depth}); "
                              f"use .tif, .mraw or .cine for deeper frames", str(path))
@@ -297,36 +296,16 @@ def write_avi(path: Path, frames, fps: float, bit_depth: int = 8, codec: str = "
                              f"(uncompressed, fastest to decode) or 'mjpg' (lossy)", str(path))
     if not 0 <= quality <= 100:
         raise ParameterError(f"quality must be in 0..100, got {quality}", str(path))
-    tmp = _tmp_name(path)
-    gen = None
-    try:
-        for f in checked_frames(frames, 8, str(path), clip):
-            if gen is None:
-                h, w = f.shape
-                if codec == "ffv1":
-                    kw = dict(codec="ffv1", pix_fmt_out="gray",
-                              output_params=["-level", "3", "-slices", "4", "-f", "avi"])
-                elif codec == "raw":
-                    kw = dict(codec="rawvideo", pix_fmt_out="gray", output_params=["-f", "avi"])
-                else:
-                    q = int(round(2 + (100 - quality) * 29 / 100))
-                    pix = "yuvj420p" if (h % 2 == 0 and w % 2 == 0) else "yuvj444p"
-                    kw = dict(codec="mjpeg", pix_fmt_out=pix, output_params=["-q:v", str(q), "-f", "avi"])
-                gen = imageio_ffmpeg.write_frames(str(tmp), (w, h), fps=25, pix_fmt_in="gray",
-                                                  macro_block_size=1, quality=None,
-                                                  ffmpeg_log_level="error", **kw)
-                gen.send(None)
-            gen.send(f)
-        gen.close()
-        gen = None
-        _patch_avi_rate(tmp, fps)
-        os.replace(tmp, path)
-    finally:
-        if gen is not None:
-            gen.close()
-        if tmp.exists():
-            tmp.unlink()
-    return path
+    def options(h: int, w: int) -> dict:
+        if codec == "ffv1":
+            return dict(codec="ffv1", pix_fmt_out="gray", output_params=["-level", "3", "-slices", "4", "-f", "avi"])
+        if codec == "raw":
+            return dict(codec="rawvideo", pix_fmt_out="gray", output_params=["-f", "avi"])
+        q = int(round(2 + (100 - quality) * 29 / 100))
+        pix = "yuvj420p" if (h % 2 == 0 and w % 2 == 0) else "yuvj444p"
+        return dict(codec="mjpeg", pix_fmt_out=pix, output_params=["-q:v", str(q), "-f", "avi"])
+
+    return _write_with_ffmpeg(path, frames, clip, options, 25, finish=lambda tmp: _patch_avi_rate(tmp, fps))
 
 
 def _patch_avi_rate(path: Path, fps: float) -> None:
@@ -353,30 +332,44 @@ def write_mp4(path: Path, frames, fps: float, bit_depth: int = 8, crf: int | Non
     lossless, default 17); ``quality`` 0..10 (imageio's scale) is an
     alternative: crf = 51 - 5 * quality.  ``gop``: frames between key frames.
     """
-    import imageio_ffmpeg
     if bit_depth != 8:
         raise ParameterError(f"MP4/MOV is written with 8 bit only (got bit_depth={bit_depth})", str(path))
     if crf is None:
         crf = 17 if quality is None else int(round(51 - 5 * float(quality)))
     if not 0 <= int(crf) <= 51:
         raise ParameterError(f"crf must be in 0..51, got {crf}", str(path))
+    container = "mov" if path.suffix.lower() == ".mov" else "mp4"
+
+    def options(h: int, w: int) -> dict:
+        pix = "yuv420p" if (h % 2 == 0 and w % 2 == 0) else "yuv444p"
+        return dict(codec="libx264", pix_fmt_out=pix,
+                    output_params=["-crf", str(int(crf)), "-g", str(int(gop)), "-f", container])
+
+    return _write_with_ffmpeg(path, frames, clip, options, float(fps))
+
+
+def _write_with_ffmpeg(path: Path, frames, clip: bool, options, fps: float, finish=None) -> Path:
+    """Stream 8-bit grey frames through imageio-ffmpeg into ``path``, atomically.
+
+    ``options(h, w)`` gives the encoder's keyword arguments once the frame
+    size is known; ``finish(tmp)`` may rewrite the finished temporary file.
+    """
+    import imageio_ffmpeg
     tmp = _tmp_name(path)
     gen = None
     try:
         for f in checked_frames(frames, 8, str(path), clip):
             if gen is None:
                 h, w = f.shape
-                pix = "yuv420p" if (h % 2 == 0 and w % 2 == 0) else "yuv444p"
-                gen = imageio_ffmpeg.write_frames(
-                    str(tmp), (w, h), fps=float(fps), codec="libx264", pix_fmt_in="gray",
-                    pix_fmt_out=pix, macro_block_size=1, quality=None,
-                    output_params=["-crf", str(int(crf)), "-g", str(int(gop)), "-f",
-                                   "mov" if path.suffix.lower() == ".mov" else "mp4"],
-                    ffmpeg_log_level="error")
+                gen = imageio_ffmpeg.write_frames(str(tmp), (w, h), fps=fps, pix_fmt_in="gray",
+                                                  macro_block_size=1, quality=None,
+                                                  ffmpeg_log_level="error", **options(h, w))
                 gen.send(None)
             gen.send(f)
         gen.close()
         gen = None
+        if finish is not None:
+            finish(tmp)
         os.replace(tmp, path)
     finally:
         if gen is not None:

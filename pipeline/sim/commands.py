@@ -49,7 +49,7 @@ def register(sub) -> None:
     q.add_argument("--out", required=True, help="output folder")
     q.add_argument("--gravity", type=float, default=0.0, help="G = mu g l_ec^3 / B")
     q.add_argument("--support", action="store_true", help="rigid support at z = 0")
-    q.add_argument("--segments", type=int, default=None, help="number of segments (default: the solver's)")
+    q.add_argument("--segments", type=int, default=None, help="segments of the discrete strip (default 60)")
     q.add_argument("--no-dynamic", action="store_true", help="do not seed the branches with dynamic runs")
     q.set_defaults(func=_equilibria)
 

@@ -703,21 +703,8 @@ def cli_main(args) -> int:
             "length": settings.length, "area": settings.area, "spreading": [lo, hi],
             "segments": settings.segments, "n_branches": len(branches),
             "bistable_ranges": bistable_range(branches), "notes": notes,
-            "encapsulation_definition": "pipeline.sim.simulate.encapsulation (docs/sim.md)"})
+            "encapsulation_definition": "pipeline.geometry.encapsulation_of, as the simulator and tracker (README, docs/sim.md)"})
     for a, b in bistable_range(branches):
         print(f"bistable for Delta in [{a:.3f}, {b:.3f}]")
     print(f"{len(branches)} branch(es), {len(df)} points -> {args.out}")
     return 0
-
-
-def add_arguments(p) -> None:
-    """Options of ``pipeline equilibria`` on an argparse parser (for pipeline/sim/commands.py)."""
-    p.add_argument("--length", type=float, required=True, help="strip length L / l_ec")
-    p.add_argument("--area", type=float, required=True, help="drop area A / l_ec^2")
-    p.add_argument("--spreading", required=True, help="range LO:HI of the wet length Delta / l_ec")
-    p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--gravity", type=float, default=0.0, help="G = mu g l_ec^3 / B (needs --support)")
-    p.add_argument("--support", action="store_true", help="rigid support at z = 0")
-    p.add_argument("--segments", type=int, default=60, help="segments of the discrete strip (default 60)")
-    p.add_argument("--no-dynamic", dest="no_dynamic", action="store_true",
-                   help="do not start branches from the end states of dynamic runs")
