@@ -224,6 +224,17 @@ def _progress_printer(total: int, label: str, quiet: bool, unit: str = "recordin
     return step
 
 
+def _map_with_progress(executor: Executor, fn: Callable, jobs: list[dict], label: str, quiet: bool,
+                       unit: str = "recording", name: str = "id"):
+    """Yield ``(job, result)`` as the executor finishes them, counting each in the progress output."""
+    if not jobs:
+        return
+    step = _progress_printer(len(jobs), label, quiet, unit)
+    for i, res in executor.map_unordered(fn, jobs):
+        yield jobs[i], res
+        step(jobs[i][name], "ok" if res.ok else "failed")
+
+
 def run_manifest(manifest: str | Path, out: str | Path, law: str | Path | None = None,
                  settings: BridgeSettings = BridgeSettings(), executor: Executor | None = None,
                  report: bool = True, sweep: dict | str | None = None, sweep_points: int = 8,
@@ -279,14 +290,11 @@ def run_manifest(manifest: str | Path, out: str | Path, law: str | Path | None =
             continue
         jobs.append({"id": row.id, "video": str(row.video), "meta": row.meta, "out": str(tdir), "key": key})
         job_rows.append(row)
-    step = _progress_printer(len(jobs), "track", quiet) if jobs else None
-    for i, res in executor.map_unordered(_track_job, jobs):
-        rid = jobs[i]["id"]
+    for job, res in _map_with_progress(executor, _track_job, jobs, "track", quiet):
         if res.ok:
-            tracked[rid] = res.value
+            tracked[job["id"]] = res.value
         else:
-            errors[rid] = f"track: {res.error}"
-        step(rid, "ok" if res.ok else "failed")
+            errors[job["id"]] = f"track: {res.error}"
     for row in rows:
         t = tracked.get(row.id)
         if t:
@@ -328,14 +336,11 @@ def run_manifest(manifest: str | Path, out: str | Path, law: str | Path | None =
             jobs.append({"id": row.id, "key": key, "video": str(row.video), "rec_dir": str(rec_dir),
                          "summary": t["summary"], "meta": {**(t.get("meta") or {}), **row.meta},
                          "series": series_of.get(row.id), "fit_path": str(fit_path), "settings": settings.to_dict()})
-        step = _progress_printer(len(jobs), "simulate", quiet) if jobs else None
-        for i, res in executor.map_unordered(_compare_job, jobs):
-            rid = jobs[i]["id"]
+        for job, res in _map_with_progress(executor, _compare_job, jobs, "simulate", quiet):
             if res.ok:
-                comparisons[rid] = res.value
+                comparisons[job["id"]] = res.value
             else:
-                errors[rid] = f"simulate: {res.error}"
-            step(rid, "ok" if res.ok else "failed")
+                errors[job["id"]] = f"simulate: {res.error}"
     for rid, c in comparisons.items():
         for w in c.get("warnings", []):
             warnings.append({"id": rid, "stage": w.get("stage", "bridge"), "message": w.get("message", "")})

@@ -110,10 +110,8 @@ def run_sweep(out: str | Path, spreading: np.ndarray | str = "1.5:5:8", length: 
             points.append(None)
             jobs.append({"scene": scene, "name": name, "key": key, "index": len(points) - 1, "d": d, "L": L,
                          "path": str(p)})
-    from pipeline.bridge.batch import _progress_printer
-    step = _progress_printer(len(jobs), "sweep", quiet, unit="grid point") if jobs else None
-    for i, res in executor.map_unordered(_point_job, jobs):
-        j = jobs[i]
+    from pipeline.bridge.batch import _map_with_progress
+    for j, res in _map_with_progress(executor, _point_job, jobs, "sweep", quiet, unit="grid point", name="name"):
         if res.ok:
             r = {k: res.value[k] for k in ("final_state", "encapsulation", "wall_time_s")}
             write_json(j["path"], {"cache_key": j["key"], "scene": j["scene"], "result": r})
@@ -121,7 +119,6 @@ def run_sweep(out: str | Path, spreading: np.ndarray | str = "1.5:5:8", length: 
         else:
             points[j["index"]] = {"spreading": j["d"], "length": j["L"], "final_state": None,
                                   "encapsulation": None, "wall_time_s": None, "status": res.error}
-        step(j["name"], "ok" if res.ok else "failed")
     df = pd.DataFrame(points, columns=["spreading", "length", "final_state", "encapsulation", "wall_time_s", "status"])
     from pipeline.sim import ENCAPSULATION_THRESHOLD
     info = {"encapsulation_threshold": ENCAPSULATION_THRESHOLD, "area": area, "gravity": gravity, "support": support,
