@@ -37,7 +37,10 @@ class ContactResult:
     centroid : tuple (x, y) or None
         Centroid of the drop's silhouette (strip excluded).
     method : str
-        "circle" or "run".
+        "circle", "run" or "mixed" (the run's end on one side, see :func:`measure_contacts`).
+    agree : (bool, bool)
+        Per side: the circle's crossing and the run's end both found and
+        within ``CROSSCHECK_PX`` of each other (two independent measurements).
     """
 
     s_left: float
@@ -45,6 +48,7 @@ class ContactResult:
     circle: tuple | None
     centroid: tuple | None
     method: str
+    agree: tuple = (False, False)
 
 
 def outline_rays(feature: np.ndarray, seed: tuple[float, float], radius: float, level: float,
@@ -267,12 +271,24 @@ def run_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, level: flo
     return float(pl[1]), float(pr[1])
 
 
+#: where the free-surface circle's crossing and the dark run's end disagree by more than this (px),
+#: the one nearer the prediction is taken on that side (a poor circle: few free-surface points, a
+#: meniscus seen from outside the liquid; a poor run: dust or blocking artefacts on the face)
+CROSSCHECK_PX = 3.0
+
+
 def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_level: float,
                      s_mid: float, seed: tuple[float, float], radius: float, offsets: tuple,
                      outlier_sigma: float = 3.0, prev: tuple[float, float] | None = None,
-                     max_jump: float | None = None,
                      velocity: tuple[float, float] | None = None) -> ContactResult | None:
-    """Contact lines of one frame after impact.
+    """Contact lines of one frame after impact (not yet held against jumps: see :class:`ContactHold`).
+
+    The crossings of the free-surface circle with the wet face (the
+    crossings nearest the prediction ``prev + velocity``), checked against
+    the ends of the dark run just above the face (:func:`run_contacts`): on a
+    side where the two disagree by more than ``CROSSCHECK_PX`` the one nearer
+    the prediction is taken (method "mixed" when that is the run's end);
+    without a good circle, the run's ends.
 
     Parameters
     ----------
@@ -290,12 +306,9 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
     radius : float
         Drop size (the falling drop's radius), px; sets the search box.
     offsets : tuple of float
-        Probe offsets for the fallback method, px.
+        Probe offsets for the run method, px.
     prev : (s_left, s_right), optional
         The previous frame's contact lines (continuity).
-    max_jump : float, optional
-        Largest frame-to-frame move of a contact line accepted, px (from the
-        prediction ``prev + velocity``).
     velocity : (v_left, v_right), optional
         Predicted motion of the contact lines this frame, px/frame (the last
         motion, damped: see :func:`contact_velocity`); None: 0.
@@ -313,15 +326,27 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
     circle = None
     centroid = None
     result = None
+    run = run_contacts(feature, nodes, half, level, offsets, s_mid)
     if pts.shape[0] >= 12:
         cx, cy, cr, keep = fit_circle_robust(pts[:, 0], pts[:, 1], outlier_sigma)
         res = np.hypot(pts[keep, 0] - cx, pts[keep, 1] - cy) - cr
         rms = float(np.sqrt(np.mean(res ** 2)))
         if np.isfinite(cr) and cr < 20 * radius and rms < 0.5 + 0.02 * radius:
             circle = (cx, cy, cr)
-            cr_pair = circle_face_crossings(circle, nodes, half, s_mid, prev, max_jump, velocity)
+            cr_pair = circle_face_crossings(circle, nodes, half, s_mid, prev, velocity=velocity)
             if cr_pair is not None:
-                result = ContactResult(cr_pair[0], cr_pair[1], circle, None, "circle")
+                method = "circle"
+                pair = list(cr_pair)
+                agree = [False, False]
+                if run is not None:
+                    v = (0.0, 0.0) if velocity is None else velocity
+                    for k in range(2):
+                        agree[k] = abs(pair[k] - run[k]) <= CROSSCHECK_PX
+                        pred = None if prev is None else prev[k] + v[k]
+                        if not agree[k] and pred is not None and abs(run[k] - pred) < abs(pair[k] - pred):
+                            pair[k] = run[k]
+                            method = "mixed"
+                result = ContactResult(pair[0], pair[1], circle, None, method, (agree[0], agree[1]))
         # centroid of the drop's outline: the free surface and the wet face
         free = pts[keep]
         if result is not None:
@@ -332,15 +357,59 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
             free = np.vstack([free, face]) if face.size else free
         centroid = (float(free[:, 0].mean()), float(free[:, 1].mean()))
     if result is None:
-        pair = run_contacts(feature, nodes, half, level, offsets, s_mid)
-        if pair is None:
+        if run is None:
             return None
-        sl, sr = pair
-        if prev is not None and max_jump is not None:
-            sl, sr = hold_jumps((sl, sr), prev, max_jump, velocity)
-        result = ContactResult(sl, sr, circle, None, "run")
+        result = ContactResult(run[0], run[1], circle, None, "run")
     result.centroid = centroid
     return result
+
+
+class ContactHold:
+    """Contact lines move continuously: implausible one-frame jumps are held, for a while.
+
+    A measured contact line farther than ``max_jump`` from its prediction
+    (the last accepted position moved by the damped last motion) is held at
+    the prediction (:func:`hold_jumps`): it is another part of the strip met
+    by the free-surface circle, or a poor frame.  A side held for
+    ``release_after`` frames in a row where the two independent measurements
+    (the circle's crossing and the dark run's end, :attr:`ContactResult.agree`)
+    agree with each other is released: the hold was wrong (a fast move, or a
+    bad frame before), and the measurement is taken; the motion prediction
+    restarts from it.  A lone method is never enough to release.  A side held
+    in the last frame is predicted without motion (its last move was not
+    measured).
+    """
+
+    def __init__(self, release_after: int = 2):
+        self.release_after = release_after
+        self.count = [0, 0]
+        self.held = [False, False]
+
+    def apply(self, raw: tuple[float, float], agree: tuple[bool, bool], prev: tuple[float, float] | None,
+              velocity: tuple[float, float] | None, max_jump: float | None) -> tuple[tuple[float, float], bool]:
+        """(held or accepted contact lines, released: True when a side was released this frame)."""
+        if prev is None or max_jump is None:
+            self.count = [0, 0]
+            self.held = [False, False]
+            return raw, False
+        # a side held last frame stays where it was held (its last motion was not measured)
+        v = (0.0, 0.0) if velocity is None else velocity
+        v = tuple(0.0 if self.held[k] else v[k] for k in range(2))
+        held = hold_jumps(raw, prev, max_jump, v)
+        out = list(held)
+        released = False
+        for k in range(2):
+            self.held[k] = held[k] != raw[k]
+            if not self.held[k]:
+                self.count[k] = 0
+                continue
+            self.count[k] = self.count[k] + 1 if agree[k] else 0
+            if self.count[k] >= self.release_after:
+                out[k] = raw[k]
+                self.count[k] = 0
+                self.held[k] = False
+                released = True
+        return (out[0], out[1]), released
 
 
 #: damping of the contact lines' last motion in their prediction

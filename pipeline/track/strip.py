@@ -55,6 +55,9 @@ class StripState:
     thickness_clean: bool = True
     rest_length: float | None = None
     held: bool = False
+    #: dry nodes of the last update dark on both sides without a clean two-edge observation, off
+    #: the support and clear of the contact lines' meniscus (inside the drop's silhouette)
+    hidden_nodes: int = 0
 
     def frame(self) -> tuple[np.ndarray, np.ndarray]:
         """Unit tangents and normals of the nodes, each shape (M, 2).
@@ -765,7 +768,16 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         length = ref
         held = True
     return StripState(nodes=nodes, thickness=thickness, level=state.level, length=length,
-                      observed=observed, thickness_clean=thickness_clean, rest_length=ref, held=held)
+                      observed=observed, thickness_clean=thickness_clean, rest_length=ref, held=held,
+                      hidden_nodes=_hidden_beyond(hidden_dry, np.linspace(0.0, state.length, m), wet))
+
+
+def _hidden_beyond(hidden: np.ndarray, s_nodes: np.ndarray, wet, meniscus: float = 4.0) -> int:
+    """Hidden dry nodes farther than 2 px + ``meniscus`` beyond the wet zone (the ones carried)."""
+    if wet is None:
+        return 0
+    far = (s_nodes < wet[0] - 2.0 - meniscus) | (s_nodes > wet[1] + 2.0 + meniscus)
+    return int(np.count_nonzero(hidden & far))
 
 
 def hold_length(nodes: np.ndarray, length: float) -> np.ndarray:

@@ -20,7 +20,7 @@ from pipeline.errors import InputError, MeasurementError, ParameterError, Pipeli
 from pipeline.geometry import angle_swept, classify, encapsulation_of, polygon_centroid, wet_polyline
 from pipeline.outputs import atomic_output_dir, write_json
 from pipeline.progress import progress as progress_bar
-from pipeline.track.contact import contact_velocity, measure_contacts, project
+from pipeline.track.contact import ContactHold, contact_velocity, measure_contacts, project
 from pipeline.track.drop import Circle, fit_drop, rough_drop
 from pipeline.track.image import frame_quality, make_normalizer
 from pipeline.track.settings import TrackSettings
@@ -401,6 +401,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
     s_mid = None
     prev_contacts = prev2_contacts = None
     n_contact = 0
+    hold = ContactHold()
     seed = None
     clipped_frames = []
     lost_strip = []
@@ -420,18 +421,8 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
             F = F0 if i == first else norm(img)
             del img
             # --- strip (predicted with the last motion)
-            pred = state
-            if prev_nodes is not None and contact_started:
-                vel = state.nodes - prev_nodes
-                # damped, and capped to the search window
-                vmax = 0.5 * s.search_px
-                sp = np.hypot(vel[:, 0], vel[:, 1])
-                vel = 0.8 * vel * np.minimum(1.0, vmax / np.maximum(sp, 1e-9))[:, None]
-                pred = StripState(state.nodes + vel, state.thickness, state.level, state.length,
-                                  thickness_clean=state.thickness_clean, rest_length=state.rest_length)
-            new = update_strip(F, pred, s.search_px, s.strip_iterations if contact_started else 1, s.smooth_nodes,
-                               wet=prev_contacts, floor=(a_line, b_line + 0.05), noise=noise,
-                               previous=state.nodes)
+            new = _track_strip(F, state, prev_nodes if contact_started else None, s, prev_contacts,
+                               (a_line, b_line + 0.05), noise)
             if new.observed < 0.3:
                 lost_strip.append(i)
                 new = state  # keep the last good centreline
@@ -508,13 +499,16 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
                 seed = (last.x, min(last.y, face_row(last.x) - 0.5 * r_est))
             # --- contact phase
             rec_phase[i] = "contact"
+            vel_c = contact_velocity(prev_contacts, prev2_contacts)
             cr = measure_contacts(F, state.nodes, 0.5 * state.thickness, rim if rim else 0.8, s_mid, seed, r_est,
-                                  s.contact_offsets_px, s.outlier_sigma, prev_contacts,
-                                  max_jump=None if n_contact < 3 else max(4.0, 0.25 * r_est),
-                                  velocity=contact_velocity(prev_contacts, prev2_contacts))
+                                  s.contact_offsets_px, s.outlier_sigma, prev_contacts, velocity=vel_c)
             n_contact += 1
             if cr is None:
                 continue
+            (cr.s_left, cr.s_right), released = hold.apply(
+                (cr.s_left, cr.s_right), cr.agree, prev_contacts, vel_c, None if n_contact <= 3 else max(4.0, 0.25 * r_est))
+            if released:
+                prev_contacts = None   # the motion prediction restarts from the released measurement
             cont[i] = cr
             s_mid = 0.5 * (cr.s_left + cr.s_right)
             prev2_contacts, prev_contacts = prev_contacts, (cr.s_left, cr.s_right)
@@ -678,6 +672,40 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
     return TrackResult(summary=summary, frames=frames_df, centerline=centerline_df)
 
 
+def _track_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None, s: TrackSettings,
+                 wet, floor, noise) -> StripState:
+    """The strip in a new frame, predicted with its last motion (after impact).
+
+    The prediction moves every node by its last motion, damped (x 0.8) and
+    capped to half the normal search window.  Where the last motion was
+    faster than that (a dry arm turning fast), the frame is also tracked from
+    the prediction capped to twice the window, and the result that sees more
+    of the strip (fraction of nodes with an edge; ties: the length nearer
+    the rest length) is kept: the larger step follows a fast arm, the
+    smaller one does not overshoot where the strip passes into the drop's
+    silhouette, which has no edge of the strip's to stop it.
+    """
+    def run(cap):
+        pred = state
+        if prev_nodes is not None:
+            vel = state.nodes - prev_nodes
+            sp = np.hypot(vel[:, 0], vel[:, 1])
+            vel = 0.8 * vel * np.minimum(1.0, cap * s.search_px / np.maximum(sp, 1e-9))[:, None]
+            pred = StripState(state.nodes + vel, state.thickness, state.level, state.length,
+                              thickness_clean=state.thickness_clean, rest_length=state.rest_length)
+        return update_strip(F, pred, s.search_px, s.strip_iterations if prev_nodes is not None else 1,
+                            s.smooth_nodes, wet=wet, floor=floor, noise=noise, previous=state.nodes)
+
+    new = run(0.5)
+    if prev_nodes is None or new.hidden_nodes > 1 or \
+            np.max(np.hypot(*(state.nodes - prev_nodes).T)) <= 0.5 * s.search_px:
+        return new
+    alt = run(2.0)
+    ref = state.rest_length or state.length
+    len_ok = abs(alt.length / ref - 1.0) <= max(0.01, abs(new.length / ref - 1.0))
+    return alt if alt.hidden_nodes <= 1 and len_ok and alt.observed > new.observed + 0.01 else new
+
+
 def _first_maximum(delta: np.ndarray, window: int) -> tuple[int, float]:
     """First local maximum of the spreading Delta(t) (the fast inertial phase).
 
@@ -709,45 +737,47 @@ def _first_maximum(delta: np.ndarray, window: int) -> tuple[int, float]:
     return int(idx[jraw]), value
 
 
-def _liquid_centroid(nodes: np.ndarray, wet: np.ndarray, s_mid: float, s_nodes: np.ndarray,
-                     circle: tuple | None, fallback) -> tuple[tuple | None, float]:
+def _liquid_centroid(wet: np.ndarray, circle: tuple | None,
+                     area_px2: float) -> tuple[tuple | None, float]:
     """Centroid of the liquid region seen in a frame, image px.
 
     The region bounded by the wet part of the centreline (``wet``, from one
     contact line to the other) and the circle fitted to the free surface,
-    closed along the arc of that circle on the drop's side of the wet strip
-    (of the two arcs between the contact lines, the one whose middle lies
-    farther along the strip's normal at the wet zone's middle, the side the
-    drop sits on).  Without a circle: ``fallback`` (the centroid of the drop's
-    outline points).  Returns (centroid, area of the region in px^2, NaN
-    without a circle).
+    closed along one of the circle's two arcs between the contact lines: the
+    one whose region's area is nearer the drop's ``area_px2`` (the liquid's
+    area is conserved in this side view; this picks the drop's side for a
+    bulging free surface and the inner arc for a meniscus curving into the
+    liquid, as between the arms of a strip wrapped around the drop).  Without
+    a circle (too little free surface in view, e.g. a strip wrapped almost all
+    round the drop): the region closed by the straight chord between the
+    contact lines.  Returns (centroid, area of the region in px^2); (None,
+    NaN) for a degenerate region.
     """
+    def region(poly):
+        c = polygon_centroid(poly)
+        x, y = poly[:, 0], poly[:, 1]
+        area = 0.5 * abs(float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)))
+        return (float(c[0]), float(c[1])), area
+
     if circle is None or not all(np.isfinite(circle)):
-        return fallback, float("nan")
+        if wet.shape[0] < 3:
+            return None, float("nan")
+        c, area = region(wet)
+        return (c, area) if np.all(np.isfinite(c)) and area > 0 else (None, float("nan"))
     cx, cy, r = circle
     a1 = math.atan2(wet[0, 1] - cy, wet[0, 0] - cx)
     a2 = math.atan2(wet[-1, 1] - cy, wet[-1, 0] - cx)
-    # the drop side: the normal of the centreline at the wet middle, towards the wet face
-    k = int(np.clip(np.searchsorted(s_nodes, s_mid), 1, len(nodes) - 1))
-    t_vec = nodes[k] - nodes[k - 1]
-    normal = np.array([t_vec[1], -t_vec[0]]) / (np.hypot(*t_vec) + 1e-12)
-    mid = 0.5 * (nodes[k - 1] + nodes[k])
     best = None
     for sweep in ((a1 - a2) % (2 * np.pi), -((a2 - a1) % (2 * np.pi))):   # x2 -> x1 counter-clockwise, clockwise
-        am = a2 + 0.5 * sweep
-        p_mid = np.array([cx + r * math.cos(am), cy + r * math.sin(am)])
-        side = float(np.dot(p_mid - mid, normal))
-        if best is None or side > best[0]:
-            best = (side, sweep)
-    sweep = best[1]
-    n_arc = max(8, int(abs(sweep) * r / 2.0))
-    ang = a2 + sweep * np.linspace(0.0, 1.0, n_arc + 1)[1:-1]
-    arc = np.column_stack([cx + r * np.cos(ang), cy + r * np.sin(ang)])
-    poly = np.vstack([wet, arc])
-    c = polygon_centroid(poly)
-    x, y = poly[:, 0], poly[:, 1]
-    area = 0.5 * abs(float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)))
-    return ((float(c[0]), float(c[1])), area) if np.all(np.isfinite(c)) else (fallback, float("nan"))
+        n_arc = max(8, int(abs(sweep) * r / 2.0))
+        ang = a2 + sweep * np.linspace(0.0, 1.0, n_arc + 1)[1:-1]
+        arc = np.column_stack([cx + r * np.cos(ang), cy + r * np.sin(ang)])
+        c, area = region(np.vstack([wet, arc]))
+        if not np.all(np.isfinite(c)):
+            continue
+        if best is None or abs(area - area_px2) < abs(best[1] - area_px2):
+            best = (c, area)
+    return best if best is not None else (None, float("nan"))
 
 
 def _final_state(cont, strip_nodes, n_last: int, radius_px: float) -> tuple[str, float, float]:
@@ -757,37 +787,41 @@ def _final_state(cont, strip_nodes, n_last: int, radius_px: float) -> tuple[str,
     part of the tracked centreline (between the tracked contact lines) around
     the centroid of the liquid region seen in the frame (:func:`_liquid_centroid`),
     over 2 pi, clipped to [0, 1]; its median over the last ``n_last`` frames
-    whose region, closed by the free-surface circle, holds the drop's area
-    (pi ``radius_px``^2 within 25 %; among the last ``4 n_last`` contact
-    frames; none: the last ``n_last`` with the outline's centroid) is
-    compared with ``ENCAPSULATION_THRESHOLD``.  Returns (state,
-    encapsulation, angle in degrees swept by the whole centreline around the
-    drop's outline centroid, a diagnostic).
+    whose region holds the drop's area (pi ``radius_px``^2 within 25 %; among
+    the last ``4 n_last`` contact frames; none: the last ``n_last`` of them
+    with any region, else around the drop's outline centroid) is compared
+    with ``ENCAPSULATION_THRESHOLD``.  Returns (state, encapsulation, angle
+    in degrees swept by the whole centreline around the drop's outline
+    centroid or the region's, a diagnostic).
     """
-    # (encapsulation, whole-strip angle, region from a circle?) of the last contact frames, latest first
+    area_drop = np.pi * radius_px ** 2
+    # (encapsulation, whole-strip angle, region holds the drop's area?) of the last contact frames, latest first
     found = []
+    n_seen = 0
     for i in range(len(cont) - 1, -1, -1):
         cr, nodes = cont[i], strip_nodes[i]
         if cr is None or nodes is None:
             continue
-        c_out = cr.centroid or (cr.circle[:2] if cr.circle else None)
-        if c_out is None:
-            continue
+        n_seen += 1
+        if n_seen > 4 * n_last:
+            break
         s_nodes = arc_length(nodes)
         s1 = min(max(float(cr.s_left), 0.0), s_nodes[-1])
         s2 = min(max(float(cr.s_right), 0.0), s_nodes[-1])
         if not s2 > s1:
             continue
         wet = wet_polyline(nodes, s1, s2, s_nodes=s_nodes)
-        c, area = _liquid_centroid(nodes, wet, 0.5 * (s1 + s2), s_nodes, cr.circle, c_out)
-        # a region closed by a good free-surface circle holds the drop's area (pi R^2, within 25 %)
-        closed = bool(abs(area / (np.pi * radius_px ** 2) - 1.0) <= 0.25)
+        c, area = _liquid_centroid(wet, cr.circle, area_drop)
+        closed = bool(c is not None and abs(area / area_drop - 1.0) <= 0.25)
+        if c is None:
+            c = cr.centroid or (cr.circle[:2] if cr.circle else None)
+            if c is None:
+                continue
+        c_out = cr.centroid or c
         found.append((encapsulation_of(wet, c), abs(angle_swept(nodes, c_out)) * 180.0 / np.pi, closed))
-        if len(found) >= 4 * n_last:
-            break
     if not found:
         return "open", float("nan"), float("nan")
-    # frames whose liquid region is closed by the free-surface circle; else the outline centroid
+    # frames whose liquid region holds the drop's area; else the latest ones
     use = [f for f in found if f[2]][:n_last] or found[:n_last]
     enc = float(np.median([f[0] for f in use]))
     return classify(enc), enc, float(np.median([f[1] for f in use]))
