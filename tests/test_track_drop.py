@@ -108,3 +108,59 @@ def test_contact_lines_hold_far_jumps_but_follow_fast_spreading():
     assert v == pytest.approx((-10 * VELOCITY_DAMPING, 10 * VELOCITY_DAMPING))
     out = hold_jumps((track[3][0] - 30.0, track[3][1] + 3.0), track[3], 8.0, v)
     assert out[0] == pytest.approx(track[3][0] + v[0]) and out[1] == pytest.approx(track[3][1] + 3.0)
+
+
+def test_contact_hold_released_only_when_both_methods_agree():
+    """A wrongly held contact line (a bad frame) is released once the circle and the dark run agree on
+    the new place for two frames; a lone method that keeps claiming a far place never releases it."""
+    from pipeline.track.contact import ContactHold
+    prev = (100.0, 200.0)
+    hold = ContactHold(release_after=2)
+    # frame 1: the left side jumps 20 px (held at the prediction, no motion); the right stays
+    out, rel = hold.apply((80.0, 200.0), (True, True), prev, (0.0, 0.0), 8.0)
+    assert out == (100.0, 200.0) and not rel
+    # frame 2: both methods still agree on 80: released
+    out, rel = hold.apply((80.2, 200.0), (True, True), out, (0.0, 0.0), 8.0)
+    assert rel and out == (80.2, 200.0)
+    # a lone method (no agreement) claiming a far place for many frames stays held
+    hold = ContactHold(release_after=2)
+    cur = prev
+    for k in range(6):
+        cur, rel = hold.apply((60.0, 200.0), (False, True), cur, (0.0, 0.0), 8.0)
+        assert cur[0] == 100.0 and not rel
+    # a side held last frame is predicted without motion (its last motion was not measured)
+    hold = ContactHold(release_after=5)
+    cur, _ = hold.apply((70.0, 200.0), (False, False), prev, (-3.0, 0.0), 8.0)
+    assert cur[0] == pytest.approx(97.0)
+    cur, _ = hold.apply((70.0, 200.0), (False, False), cur, (-3.0, 0.0), 8.0)
+    assert cur[0] == pytest.approx(97.0)
+
+
+def test_liquid_region_closed_by_the_arc_that_holds_the_drops_area():
+    """The liquid region between the wet strip and the free-surface circle: of the circle's two arcs the
+    one whose region holds the drop's area, a bulging cap and a meniscus curving into the liquid alike;
+    without a circle the chord closes the region."""
+    import math
+
+    from pipeline.track.tracker import _liquid_centroid
+    # a strip wrapped on a circle of radius 50 round (0, 0), wet over +-150 deg from the bottom
+    # (image axes: y down, bottom = +y); the free surface: a concave meniscus between the contact lines,
+    # a circle of radius 20 centred at the top of the wrap (0, -50)
+    a = np.radians(np.linspace(-150, 150, 301))
+    wet = np.column_stack([50 * np.sin(a), 50 * np.cos(a)])
+    circle = (0.0, -50.0, float(np.hypot(wet[0, 0], wet[0, 1] + 50.0)))
+    wrap_area = 0.5 * 50 ** 2 * (np.radians(300) + math.sin(np.radians(60)))  # region under the chord
+    # the two candidate regions: chord region minus / plus the circle's lens
+    c_in, area_in = _liquid_centroid(wet, circle, 0.9 * wrap_area)
+    c_out, area_out = _liquid_centroid(wet, circle, 1.3 * wrap_area)
+    assert area_in < wrap_area < area_out
+    assert abs(area_in - 0.9 * wrap_area) < abs(area_out - 0.9 * wrap_area)
+    # no circle: the chord closes it; a circular segment's centroid lies 4 R sin^3(al) / (3 (2 al - sin 2 al))
+    # from the centre towards the arc's middle (al = 150 deg: 1.365 here)
+    c_ch, area_ch = _liquid_centroid(wet, None, 0.9 * wrap_area)
+    al = np.radians(150)
+    assert area_ch == pytest.approx(wrap_area, rel=2e-3)
+    assert c_ch[0] == pytest.approx(0.0, abs=1e-6)
+    assert c_ch[1] == pytest.approx(4 * 50 * math.sin(al) ** 3 / (3 * (2 * al - math.sin(2 * al))), rel=1e-2)
+    # the meniscus curving in takes a lens off the top (centroid lower), the bulging arc adds one
+    assert c_in[1] > c_ch[1] > c_out[1]

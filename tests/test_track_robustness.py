@@ -28,6 +28,12 @@ POINTS = [
     ("defocus 1.5 px + exposure 0.8", "flat"),
     ("defocus 1.5 px + exposure 0.8", "fold-open"),
     ("reflective + dust + vignetting", "fold-open"),
+    # the strip wrapping the drop (encapsulated by the shared rule)
+    ("backlit", "fold-encapsulated"),
+    ("noise 4 %", "fold-encapsulated"),
+    ("jpeg 70", "fold-encapsulated"),
+    ("strip 3 px", "fold-encapsulated"),
+    ("R 25 px", "fold-encapsulated"),
 ]
 
 
@@ -48,7 +54,8 @@ def test_grid_points_are_what_they_say():
     sc, op = grid_point("R 25 px", "flat")
     assert sc.drop_radius_mm / sc.mm_per_px == pytest.approx(25.0) and op.noise == 0.02
     sc, op = grid_point("reflective + dust + vignetting", "fold-encapsulated")
-    assert (op.support, op.dust, op.vignetting, sc.fold) == ("reflective", 8, 0.3, "encapsulated")
+    assert (op.support, op.dust, op.vignetting, sc.fold) == ("reflective", 8, 0.3, "wrap")
+    assert sc.final_state_truth == "encapsulated"
     sc, op = grid_point("no scale", "flat")
     assert not sc.scale_given
     assert set(c for c, _ in POINTS) <= set(GRID_CONDITIONS)

@@ -32,7 +32,9 @@ SCENARIOS = {
                                                         dict(bit_depth=12, defocus_px=1.2)),
     "open fold, shiny support": (dict(n_frames=60, fold="open", fold_start_s=0.5e-3, fold_duration_s=2.5e-3),
                                  dict(support="reflective")),
-    "encapsulating fold (strip passes in front of the drop)": (dict(fold="encapsulated"), dict()),
+    "encapsulating fold (strip wraps the drop)": (dict(fold="wrap", spreading_max_mm=6.0, spreading_relax=0.0),
+                                                  dict()),
+    "closing dry arms (strip passes in front of the drop)": (dict(fold="encapsulated"), dict()),
 }
 
 
@@ -44,7 +46,7 @@ TARGETS = {"R_err_pct": 0.2, "U_err_pct": 0.5, "t_impact_err_frames": 0.3, "cont
 GRID_BASE = dict(n_frames=44, width_px=384, height_px=192, strip_length_mm=6.0, drop_radius_mm=0.7,
                  spreading_max_mm=1.8, impact_frame=8.37, fold_start_s=0.4e-3, fold_duration_s=2.4e-3)
 GRID_PRESETS = {"flat": dict(fold="none"), "fold-open": dict(fold="open"),
-                "fold-encapsulated": dict(fold="encapsulated", spreading_max_mm=4.4, spreading_relax=0.0)}
+                "fold-encapsulated": dict(fold="wrap", spreading_max_mm=4.4, spreading_relax=0.0)}
 
 #: the conditions, one at a time off the base (name -> (scenario changes, optics changes))
 GRID_CONDITIONS = {
