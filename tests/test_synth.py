@@ -116,9 +116,9 @@ def _shared_rule_on_truth_files(sc):
 
 
 def test_fold_presets_final_state_by_construction():
-    # the arms-closing fold ("encapsulated"): the tips meet above the drop, but the short wet zone stays at
+    # the arms-closing fold ("closing"): the tips meet above the drop, but the short wet zone stays at
     # the bottom, so by the shared rule (the wet strip's wrap) the truth is open
-    enc = Scenario(fold="encapsulated", spreading_max_mm=3.4)
+    enc = Scenario(fold="closing", spreading_max_mm=3.4)
     t_end = (enc.n_frames - 1) / enc.fps
     assert enc.fold_angle(t_end) == pytest.approx(enc.final_fold_angle)
     ends = enc.centerline_mm(t_end, np.array([0.0, enc.strip_length_mm]))
@@ -209,7 +209,7 @@ def test_validation_names_the_problem():
     with pytest.raises(ParameterError, match="closes the strip"):
         Scenario(fold="open", fold_angle_deg=150.0)
     with pytest.raises(ParameterError, match="leaves the strip open"):
-        Scenario(fold="encapsulated", fold_angle_deg=80.0)
+        Scenario(fold="closing", fold_angle_deg=80.0)
     with pytest.raises(ParameterError, match="after the last frame"):
         Scenario(fold="open", n_frames=40)
     with pytest.raises(ParameterError, match="lighting"):
@@ -541,3 +541,10 @@ def test_custom_spreading_law_and_optics_replace():
     op = Optics().replace(lighting="frontlit")
     assert op.background_level == 0.08 and op.strip_level > op.background_level
     assert Optics(drop_level=0.2).replace(lighting="frontlit").drop_level == 0.2   # set by hand: kept
+
+
+def test_old_fold_name_is_refused_with_the_new_one():
+    """The arms-closing fold was renamed (its old name "encapsulated" did not say its state): the old
+    name gets a clear error naming "closing" and "wrap", not a generic unknown-fold message."""
+    with pytest.raises(ParameterError, match="now called 'closing'.*'wrap'"):
+        Scenario(fold="encapsulated")

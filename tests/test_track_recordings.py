@@ -96,12 +96,12 @@ def _encapsulation_truth(sc) -> list[float]:
     return out
 
 
-@pytest.mark.parametrize("fold", ["none", "open", "encapsulated"])
+@pytest.mark.parametrize("fold", ["none", "open", "closing"])
 def test_final_state_by_the_shared_rule(fold):
     """Flat, open fold, and the fold whose dry arms close over the drop: the tracker's state and
     encapsulation (the simulator's measure, docs/track.md) match the ones computed on the truth.
 
-    The synthetic "encapsulated" fold closes the strip's dry arms over the drop while the wet zone stays
+    The synthetic "closing" fold closes the strip's dry arms over the drop while the wet zone stays
     at the bottom: by the shared rule (the wet strip's wrap) it is open."""
     from pipeline.geometry import classify
 
@@ -114,12 +114,12 @@ def test_final_state_by_the_shared_rule(fold):
     e_true = float(np.median(_encapsulation_truth(sc)))
     s = res.summary
     assert s["final_state"] == classify(e_true) == "open"
-    if fold != "encapsulated":
+    if fold != "closing":
         # (for the closing fold the arms in front of the drop's silhouette spoil the tracked centreline and
         # the free-surface circle there, docs/track.md limits: only the state is checked)
         assert abs(s["encapsulation"] - e_true) < 0.03, (s["encapsulation"], e_true)
     assert len(s["origin_px"]) == 2
-    if fold == "encapsulated":
+    if fold == "closing":
         truth = truth_summary(sc, truth_frames(sc), op)
         assert abs(s["drop_radius_mm"] / truth["drop_radius_mm"] - 1) < 0.002
         assert abs(s["impact_velocity_m_s"] / truth["impact_velocity_m_s"] - 1) < 0.005

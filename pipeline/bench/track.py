@@ -34,7 +34,7 @@ SCENARIOS = {
                                  dict(support="reflective")),
     "encapsulating fold (strip wraps the drop)": (dict(fold="wrap", spreading_max_mm=6.0, spreading_relax=0.0),
                                                   dict()),
-    "closing dry arms (strip passes in front of the drop)": (dict(fold="encapsulated"), dict()),
+    "closing dry arms (strip passes in front of the drop)": (dict(fold="closing"), dict()),
 }
 
 

@@ -22,7 +22,7 @@ from pipeline.errors import ParameterError
 from pipeline.geometry import ENCAPSULATION_THRESHOLD, classify, encapsulation_of, wet_polyline
 from pipeline.synth.geometry import Cap, build_cap
 
-FOLDS = ("none", "open", "encapsulated", "wrap", "given")
+FOLDS = ("none", "open", "closing", "wrap", "given")
 
 #: final wet half-angle of the "wrap" fold (the strip wraps the drop), degrees
 WRAP_ANGLE_DEG = 162.0
@@ -166,14 +166,15 @@ class Scenario:
         Area of the liquid in the image plane; None: pi R^2.
     fold : str
         "none" (flat strip), "open", "wrap" (the wet zone wraps the drop) or
-        "encapsulated" (straight arms closing over the drop) (prescribed
+        "closing" (straight dry arms closing over the drop, the wet zone
+        staying at the bottom: open by the shared rule) (prescribed
         folding), or "given" (a :class:`CenterlineHistory`, see
         :meth:`from_centerlines`).  The fold's name does not set the final
         state: see :attr:`final_state_truth`.
     fold_angle_deg : float or None
         Final tangent angle at the contact lines (prescribed folds); None: 55
         degrees for "open", :data:`WRAP_ANGLE_DEG` for "wrap", the angle at
-        which the arm tips meet for "encapsulated".
+        which the arm tips meet for "closing".
     fold_start_s, fold_duration_s : float
         The fold angle rises smoothly (smoothstep) from 0 after
         impact + fold_start_s, over fold_duration_s.
@@ -244,6 +245,9 @@ class Scenario:
                                  source=src)
         if not (0.0 <= self.impact_frame < self.n_frames - 1):
             raise ParameterError(f"impact_frame {self.impact_frame!r} must lie in [0, n_frames - 1)", source=src)
+        if self.fold == "encapsulated":
+            raise ParameterError("fold 'encapsulated' is now called 'closing' (dry arms closing over the drop, "
+                                 "open by the shared rule); for a strip wrapping the drop use 'wrap'", source=src)
         if self.fold not in FOLDS:
             raise ParameterError(f"fold must be one of {', '.join(FOLDS)}, got {self.fold!r}", source=src)
         if self.fold == "given" and self.history is None:
@@ -267,7 +271,7 @@ class Scenario:
             raise ParameterError(f"fold_angle_deg must be in [0, 180), got {self.fold_angle_deg!r}", source=src)
         if not (self.fold_start_s >= 0):
             raise ParameterError("fold_start_s must be >= 0", source=src)
-        if self.fold in ("open", "encapsulated", "wrap"):
+        if self.fold in ("open", "closing", "wrap"):
             t_end = self.impact_time_s + self.fold_start_s + self.fold_duration_s
             if t_end > (self.n_frames - 1) / self.fps:
                 raise ParameterError(f"the fold ends at {t_end * self.fps:.1f} frames, after the last frame; "
@@ -294,13 +298,13 @@ class Scenario:
             if sc - d * (1 - a) / 2 <= 0 or sc + d * (1 + a) / 2 >= self.strip_length_mm:
                 raise ParameterError("the wet zone at maximal spreading runs past the strip's ends; reduce "
                                      "spreading_max_mm or move impact_position_mm", source=src)
-        if self.fold in ("open", "encapsulated") and self.fold_angle_deg is not None:
+        if self.fold in ("open", "closing") and self.fold_angle_deg is not None:
             meet = math.degrees(self._tips_meet_angle())
             if self.fold == "open" and self.fold_angle_deg >= meet:
                 raise ParameterError(f"fold 'open' with fold_angle_deg {self.fold_angle_deg} closes the strip "
                                      f"(the arm tips meet at {meet:.1f} degrees)", source=src)
-            if self.fold == "encapsulated" and self.fold_angle_deg < meet:
-                raise ParameterError(f"fold 'encapsulated' with fold_angle_deg {self.fold_angle_deg} leaves the "
+            if self.fold == "closing" and self.fold_angle_deg < meet:
+                raise ParameterError(f"fold 'closing' with fold_angle_deg {self.fold_angle_deg} leaves the "
                                      f"strip open (the arm tips meet at {meet:.1f} degrees)", source=src)
         if self.fold == "wrap":
             self._check_wrap(src)
@@ -482,7 +486,7 @@ class Scenario:
     def final_fold_angle(self) -> float:
         """Final arm tangent angle of a prescribed fold, rad (0 for a flat strip).
 
-        For "encapsulated" without ``fold_angle_deg``: the angle at which the
+        For "closing" without ``fold_angle_deg``: the angle at which the
         (shorter) arm's tip reaches the wet zone's axis in the last frame.
         """
         if self.fold in ("none", "given"):
