@@ -164,3 +164,16 @@ def test_liquid_region_closed_by_the_arc_that_holds_the_drops_area():
     assert c_ch[1] == pytest.approx(4 * 50 * math.sin(al) ** 3 / (3 * (2 * al - math.sin(2 * al))), rel=1e-2)
     # the meniscus curving in takes a lens off the top (centroid lower), the bulging arc adds one
     assert c_in[1] > c_ch[1] > c_out[1]
+
+
+def test_jump_limits_follow_the_contact_lines_speed():
+    from pipeline.track.contact import MIN_JUMP_PX, hold_jumps, jump_limits
+    # a big drop's contact lines at rest: a 14 px jump (onto a dry arm) is held
+    lim = jump_limits((28.0, 372.0), (28.3, 371.8), 60.0)
+    assert lim == (MIN_JUMP_PX, MIN_JUMP_PX)
+    assert hold_jumps((14.0, 372.3), (28.0, 372.0), lim) == (28.0, 372.3)
+    # spreading fast: the limit grows with the last move, up to R/4
+    assert jump_limits((95.0, 305.0), (110.0, 290.0), 60.0) == (15.0, 15.0)
+    assert jump_limits((95.0, 305.0), (103.0, 299.0), 60.0) == (8.0, 6.0)
+    # speed unknown: R/4
+    assert jump_limits((95.0, 305.0), None, 60.0) == (15.0, 15.0)

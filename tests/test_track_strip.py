@@ -164,3 +164,50 @@ def test_end_of_a_defocused_strip_at_the_half_way_of_the_local_level():
     nodes = np.column_stack([np.linspace(x0 + 2, x1 - 2, 30), np.full(30, yc)])
     el, er = find_ends(F, nodes, 0.8, 6.0)
     assert abs(el - 2.0) < 0.15 and abs(er - 2.0) < 0.15, (el, er)
+
+
+def _on_a_mirror(lift: float, h: float = 4.0, blur: float = 1.0, seed: int = 0):
+    """Strip (h px, level 0.85) lifted ``lift`` px off a shiny support (surface at row 39.5) that shows
+    it mirrored (0.9) on its own level (0.4, the reflected background), blurred: (F, rest row, surface)."""
+    k = 8
+    yy = (np.arange(60 * k) + 0.5) / k - 0.5
+    surf = 40.0 - 0.5
+    low = surf - lift
+    col = np.where(yy < low - h, 0.0, np.where(yy < low, 0.85, np.where(yy < surf, 0.0, 0.4)))
+    col = np.where((yy >= surf + lift) & (yy < surf + lift + h), 0.9, col)
+    fine = np.repeat(col[:, None], 40 * k, axis=1)
+    return _blurred(fine, k, blur, 0.01, seed), surf - 0.5 * h, surf
+
+
+def test_core_search_stays_above_a_shiny_support():
+    """The strip lifted 3 px in one frame, its prediction still on the rest line (in the gap between
+    the strip and its mirror image): the core search kept above the support finds the strip, its upper
+    edge within 0.15 px and its centre within 0.45 px (the lower edge's outer level, 2.5-5 px under the
+    core, takes in the support in this one round); searched on the whole profile it would take the as
+    dark mirror image."""
+    from pipeline.track.strip import edges_along_normals
+    F, rest_y, _ = _on_a_mirror(3.0)
+    nodes = np.column_stack([np.arange(10.0, 30.0), np.full(20, rest_y)])
+    normals = np.tile([0.0, -1.0], (20, 1))
+    top, bot, *_ = edges_along_normals(F, nodes, normals, 2.0, 0.85, 6.0, floor=(0.0, rest_y + 0.05))
+    assert np.all(np.abs(top - 5.0) < 0.15) and np.all(np.abs(0.5 * (top + bot) - 3.0) < 0.45), (top, bot)
+    top, bot, *_ = edges_along_normals(F, nodes, normals, 2.0, 0.85, 6.0)
+    assert np.all(0.5 * (top + bot) < 0.0)
+
+
+@pytest.mark.parametrize("lift", [0.0, 0.3, 1.5, 2.5])
+def test_gap_lift_over_a_mirror_counts_only_a_resolved_gap(lift):
+    """Over a shiny support the gap to the mirror image is twice the lift: a lift of a fraction of a
+    pixel already dips, and the blurred-dip crossing would lift the node by up to h/4.  With
+    ``resolved`` only a gap whose dip falls below half the strip's level counts: resting or barely
+    lifted, no lift (within 0.35 px of the truth either way); lifted, found within 0.45 px (a little
+    low where the blurred dip does not reach the background level whose half-way is taken)."""
+    from pipeline.track.strip import gap_lift
+    F, rest_y, _ = _on_a_mirror(lift, seed=int(10 * lift))
+    nodes = np.column_stack([np.arange(10.0, 30.0), np.full(20, rest_y)])
+    normals = np.tile([0.0, -1.0], (20, 1))
+    off = gap_lift(F, nodes, normals, 2.0, 0.85, 6.0, 0.01, resolved=np.ones(20, bool))
+    if lift < 1.0:
+        assert np.all(np.abs(np.nan_to_num(off, nan=0.0) - lift) < 0.35), off
+    else:
+        assert np.isfinite(off).all() and np.max(np.abs(off - lift)) < 0.45, off

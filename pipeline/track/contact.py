@@ -203,7 +203,8 @@ def hold_jumps(new: tuple[float, float], prev: tuple[float, float], max_jump: fl
     Parameters
     ----------
     new, prev : (s_left, s_right), px
-    max_jump : float, px
+    max_jump : float or (float, float), px
+        One limit for both sides, or one per side (see :func:`jump_limits`).
     velocity : (v_left, v_right), px/frame, optional (default 0)
 
     Returns
@@ -211,10 +212,11 @@ def hold_jumps(new: tuple[float, float], prev: tuple[float, float], max_jump: fl
     (s_left, s_right), px
     """
     v = (0.0, 0.0) if velocity is None else velocity
+    lim = (max_jump, max_jump) if np.isscalar(max_jump) else max_jump
     out = []
     for k in range(2):
         pred = float(prev[k]) + float(v[k])
-        out.append(float(new[k]) if abs(new[k] - pred) <= max_jump else pred)
+        out.append(float(new[k]) if abs(new[k] - pred) <= lim[k] else pred)
     return out[0], out[1]
 
 
@@ -414,6 +416,32 @@ class ContactHold:
 
 #: damping of the contact lines' last motion in their prediction
 VELOCITY_DAMPING = 0.7
+
+#: smallest jump limit of a contact line, px: what a contact line at rest may move in one frame
+#: (sub-pixel noise, a slow creep, the switch between the two methods' estimates)
+MIN_JUMP_PX = 4.0
+
+
+def jump_limits(prev: tuple[float, float] | None, prev2: tuple[float, float] | None,
+                radius: float) -> tuple[float, float]:
+    """Largest accepted one-frame departure of each contact line from its prediction, px.
+
+    ``max(MIN_JUMP_PX, min(radius / 4, |last move|))`` per side: the
+    prediction carries the damped last motion, so what it misses scales with
+    the contact line's speed (a line can at most stop, or move about twice
+    as fast, in one frame), not with the drop's size.  A line at rest may
+    move ``MIN_JUMP_PX``; a line spreading fast just after impact (5-15 px
+    per frame), up to a quarter of the drop's radius.  A fixed ``radius / 4``
+    lets a big drop's contact line at rest jump 15 px in one frame onto
+    another part of the strip inside the drop's silhouette (a dry arm
+    seen through a liquid cap bulging out of a wrapping fold, where the dark
+    run above the face runs on up the arm).  Without two last positions
+    (speed unknown): ``max(MIN_JUMP_PX, radius / 4)``.
+    """
+    cap = max(MIN_JUMP_PX, 0.25 * radius)
+    if prev is None or prev2 is None:
+        return cap, cap
+    return tuple(float(np.clip(abs(prev[k] - prev2[k]), MIN_JUMP_PX, cap)) for k in range(2))
 
 
 def contact_velocity(prev: tuple[float, float] | None, prev2: tuple[float, float] | None,

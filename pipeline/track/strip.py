@@ -95,12 +95,14 @@ def resample(nodes: np.ndarray, m: int) -> np.ndarray:
 
 
 @njit(cache=True)
-def _edges_kernel(prof, win_i, half_i, nb, reach_i, level, min_contrast):
+def _edges_kernel(prof, win_i, half_i, nb, reach_i, level, min_contrast, lo_i, hi_i):
     """Edge search on normal profiles (see :func:`edges_along_normals`).
 
-    prof : (M, K) float32 profiles, centre at K // 2.  Returns fractional
-    indices of the upper (increasing index) and lower edges (NaN where hidden
-    or absent), the core level and the levels beyond each edge.
+    prof : (M, K) float32 profiles, centre at K // 2.  lo_i, hi_i : (M,) int,
+    the range of indices where the core may lie (the core search is clipped
+    to it).  Returns fractional indices of the upper (increasing index) and
+    lower edges (NaN where hidden or absent), the core level and the levels
+    beyond each edge.
     """
     m, k = prof.shape
     c = k // 2
@@ -122,9 +124,11 @@ def _edges_kernel(prof, win_i, half_i, nb, reach_i, level, min_contrast):
         lvl = np.median(mx)
     for i in range(m):
         j0 = c
-        if prof[i, c] <= 0.6 * lvl:
+        j_lo = max(0, c - win_i, lo_i[i])
+        j_hi = min(k - 1, c + win_i, hi_i[i])
+        if prof[i, c] <= 0.6 * lvl and j_lo <= j_hi:
             best = -1e30
-            for j in range(max(0, c - win_i), min(k, c + win_i + 1)):
+            for j in range(j_lo, j_hi + 1):
                 if prof[i, j] > best:
                     best = prof[i, j]
                     j0 = j
@@ -213,7 +217,7 @@ def _first_crossing(prof: np.ndarray, start: np.ndarray, mid: np.ndarray, direct
 
 def edges_along_normals(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray,
                         half: float, level: float, search: float, step: float = 0.5,
-                        min_contrast: float = 0.2):
+                        min_contrast: float = 0.2, floor: tuple[float, float] | None = None):
     """Sub-pixel upper and lower edges of the strip along each node's normal.
 
     Parameters
@@ -231,6 +235,15 @@ def edges_along_normals(feature: np.ndarray, nodes: np.ndarray, normals: np.ndar
     min_contrast : float
         An edge counts as visible when the level beyond it is below the
         strip's by at least this fraction of the strip's level.
+    floor : (a, b), optional
+        The rest line ``y = a x + b`` (px) of the centreline on a rigid
+        support: the strip's core is not looked for more than ``half / 2``
+        below it.  What lies below the support is never the strip (a shiny
+        support's mirror image of the lifting strip, as dark as the strip
+        and as sharp, would otherwise win the core search when the strip
+        lifts off faster than a node's prediction); the edges themselves are
+        still searched on the whole profile (the lower edge against a grey
+        support).
 
     Returns
     -------
@@ -249,9 +262,23 @@ def edges_along_normals(feature: np.ndarray, nodes: np.ndarray, normals: np.ndar
     prof = sample(feature, px, py, fill=0.0)
     win_i = int(round((half + search) / step))
     lvl = -1.0 if level is None else float(level)
+    lo_i = np.zeros(nodes.shape[0], np.int64)
+    hi_i = np.full(nodes.shape[0], u.size - 1, np.int64)
+    if floor is not None:
+        # offsets u along the normal below the floor: g0 + u g1 > 0 (y down the image)
+        a, b = floor
+        g0 = nodes[:, 1] - (a * nodes[:, 0] + b) - 0.5 * half
+        g1 = normals[:, 1] - a * normals[:, 0]
+        par = np.abs(g1) <= 1e-6                # the normal runs along the floor
+        up = (g1 < 0) & ~par                    # it points away from the floor: the core lies at u >= u_f
+        u_f = -g0 / np.where(par, 1.0, g1)
+        j_f = np.clip((u_f - u[0]) / step, -1.0, u.size + 1.0)
+        lo_i = np.where(up, np.ceil(j_f), np.where(par & (g0 > 0), u.size, 0)).astype(np.int64)
+        hi_i = np.where(~up & ~par, np.floor(j_f), u.size - 1).astype(np.int64)
     top, bot, core, out_top, out_bot = _edges_kernel(prof, win_i, int(round(half / step)),
                                                      int(round(2.5 / step)),
-                                                     int(round((2 * half + search) / step)), lvl, min_contrast)
+                                                     int(round((2 * half + search) / step)), lvl, min_contrast,
+                                                     lo_i, hi_i)
     top = u[0] + top * step
     bot = u[0] + bot * step
     return top, bot, core, out_top, out_bot
@@ -316,7 +343,8 @@ def ridge_inside(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray, ha
 
 
 def gap_lift(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray, half: float, level: float,
-             search: float, noise: float | None, step: float = 0.25) -> np.ndarray:
+             search: float, noise: float | None, step: float = 0.25,
+             resolved: np.ndarray | None = None) -> np.ndarray:
     """Centre offset of a strip lifted just off the support, from the gap under it.
 
     Along each normal (positive: away from the support) the gap is the
@@ -344,6 +372,13 @@ def gap_lift(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray, half: 
         Furthest centre offset accepted, px.
     noise : float or None
         Feature-map noise per pixel.
+    resolved : ndarray of bool, shape (M,), optional
+        Nodes where only a resolved gap counts (its dip below half the
+        strip's level, where the half-way crossing is unbiased): over a
+        shiny support's mirror image the gap between the strip and its
+        image is twice the lift, so it shows as a dip from a lift of a
+        fraction of a pixel, and the blurred-dip crossing (half-way between
+        dip and strip) would lift a strip still resting by up to h/4.
 
     Returns
     -------
@@ -358,30 +393,27 @@ def gap_lift(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray, half: 
     py = nodes[:, 1:2] + normals[:, 1:2] * u[None, :]
     prof = sample(feature, px, py, fill=0.0)
     thr = max(0.15 * level, 5.0 * (noise or 0.0))
-    out = np.full(m, np.nan)
     gwin = (u >= -3.0) & (u <= 1.0)
-    for r in range(m):
-        p = prof[r]
-        jg = int(np.argmin(np.where(gwin, p, np.inf)))
-        beyond = (u > u[jg]) & (u <= u[jg] + 2 * half + 2.0)
-        if not beyond.any():
-            continue
-        strip_lvl = float(p[beyond].max())
-        below = (u < u[jg]) & (u >= u[jg] - 3.0)
-        floor_lvl = float(p[below].max())
-        if strip_lvl - p[jg] < thr or floor_lvl - p[jg] < thr:
-            continue
-        mid = 0.5 * strip_lvl if p[jg] < 0.5 * strip_lvl else 0.5 * (p[jg] + strip_lvl)
-        j = jg + 1
-        while j < u.size and p[j] < mid:
-            j += 1
-        if j >= u.size:
-            continue
-        f = (mid - p[j - 1]) / (p[j] - p[j - 1]) if p[j] != p[j - 1] else 0.5
-        c = u[j - 1] + f * step + half
-        if c <= search:
-            out[r] = c
-    return out
+    rows = np.arange(m)
+    jg = np.argmin(np.where(gwin[None, :], prof, np.inf), axis=1)
+    pg = prof[rows, jg]
+    ug = u[jg][:, None]
+    beyond = (u[None, :] > ug) & (u[None, :] <= ug + 2 * half + 2.0)
+    strip_lvl = np.where(beyond, prof, -np.inf).max(axis=1)
+    below = (u[None, :] < ug) & (u[None, :] >= ug - 3.0)
+    floor_lvl = np.where(below, prof, -np.inf).max(axis=1)
+    ok = (strip_lvl - pg >= thr) & (floor_lvl - pg >= thr)
+    if resolved is not None:
+        ok &= ~(resolved & (pg >= 0.5 * strip_lvl))
+    mid = np.where(pg < 0.5 * strip_lvl, 0.5 * strip_lvl, 0.5 * (pg + strip_lvl))
+    # the first sample beyond the gap back up at the half-way level
+    after = (np.arange(u.size)[None, :] > jg[:, None]) & (prof >= mid[:, None])
+    ok &= after.any(axis=1)
+    j = np.maximum(np.argmax(after, axis=1), 1)
+    p0, p1 = prof[rows, j - 1], prof[rows, j]
+    f = np.where(p1 != p0, (mid - p0) / np.where(p1 != p0, p1 - p0, 1.0), 0.5)
+    c = u[j - 1] + f * step + half
+    return np.where(ok & (c <= search), c, np.nan)
 
 
 #: a node hidden under the drop this close (px) to its rest line, with no gap (lower edge) under it,
@@ -392,6 +424,9 @@ FLOOR_SNAP_PX = 1.0
 RESTING_DARK = 0.9
 #: nodes either side of a stretch lifted off the support (see gap_lift) left to the interpolation
 GAP_MARGIN_NODES = 2
+#: next to a contact line (px beyond the wet zone's 2 px margin) the meniscus darkens the strip's
+#: side: a dry node there is not taken as lying inside the drop's silhouette
+MENISCUS_PX = 4.0
 
 
 def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
@@ -633,7 +668,7 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
     seen_first = None
     for _ in range(iterations):
         _, q = tangents_normals(nodes)
-        top, bot, _, o_t, o_b = edges_along_normals(feature, nodes, q, half, state.level, search)
+        top, bot, _, o_t, o_b = edges_along_normals(feature, nodes, q, half, state.level, search, floor=floor)
         if wet is not None:
             s_nodes = np.linspace(0.0, state.length, m)
             top = np.where((s_nodes > wet[0] - 2.0) & (s_nodes < wet[1] + 2.0), np.nan, top)
@@ -654,6 +689,22 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         single = np.where(use_top, c_top, c_bot)
         # a lone edge far from the prediction is more likely the drop's outline than the strip's
         single = np.where(np.abs(single) <= single_max, single, np.nan)
+        off_floor = np.ones(m, bool) if floor is None else \
+            floor[0] * nodes[:, 0] + floor[1] - nodes[:, 1] > FLOOR_SNAP_PX
+        # dark on both sides without a clean pair of edges: inside the drop's silhouette
+        dark_both = ~both & (np.minimum(o_t, o_b) > 0.7 * state.level) & off_floor
+        if wet is not None:
+            # a dry node (no liquid on either face) off the support with one side as dark as the
+            # drop and no edge there lies inside the drop's silhouette (a liquid cap bulging past
+            # a dry arm): its lone edge on the other side is the silhouette's outline, which may run
+            # a few px off the strip; the node is left to the interpolation between its observed
+            # neighbours (the arm's tip beyond, the wet zone) instead of walking out along that
+            # outline.  Not on a dry end hidden inside the silhouette (2 or more nodes dark on both
+            # sides): that end is carried by continuity (carry_hidden_ends)
+            o_far = np.where(use_top, o_b, o_t)
+            for dry in (s_nodes < wet[0] - 2.0 - MENISCUS_PX, s_nodes > wet[1] + 2.0 + MENISCUS_PX):
+                if np.count_nonzero(dry & (dark_both | hidden_dry)) < 2:
+                    single = np.where(dry & off_floor & (o_far > 0.7 * state.level), np.nan, single)
         delta = np.where(both, c_both, single)
         w = np.where(both, 1.0, np.where(np.isfinite(single), 0.5, 0.0))
         if floor is not None:
@@ -667,13 +718,13 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             resting = hidden_low & (o_b > RESTING_DARK * state.level)
             # a grey support: it lies on it (the matched filter's noise would walk it into the drop)
             lying = hidden_low & ~resting & (o_b > 0.5 * state.level)
-            on = lying
+            on = lying | resting
             if on.any():
                 # a gap opening under it (brighter than both what lies below and the strip,
                 # blurred to a dip) lifts it: its lower edge is the half-way level between the gap
                 # and the strip, both measured locally on the profile
                 gi = np.flatnonzero(on)
-                g = gap_lift(feature, nodes[gi], q[gi], half, state.level, search, noise)
+                g = gap_lift(feature, nodes[gi], q[gi], half, state.level, search, noise, resolved=resting[gi])
                 lifted = np.zeros(m, bool)
                 lifted[gi[np.isfinite(g)]] = True
                 delta[lifted] = g[np.isfinite(g)]
@@ -696,9 +747,7 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             hidden = ~np.isfinite(delta) & (np.minimum(o_t, o_b) > 0.7 * state.level)
             # the same off the support (on a dark support the strip is dark on both sides too):
             # a dry end there is carried by continuity (carry_hidden_ends), and is not chased
-            off_floor = np.ones(m, bool) if floor is None else \
-                floor[0] * nodes[:, 0] + floor[1] - nodes[:, 1] > FLOOR_SNAP_PX
-            hidden_dry |= ~both & (np.minimum(o_t, o_b) > 0.7 * state.level) & off_floor
+            hidden_dry |= dark_both
             if hidden.any():
                 sgn = np.where(state.level > 0.5 * (o_t + o_b), 1.0, -1.0)[hidden]
                 r = ridge_inside(feature, nodes[hidden], q[hidden], half, sgn, noise)

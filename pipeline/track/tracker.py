@@ -20,7 +20,7 @@ from pipeline.errors import InputError, MeasurementError, ParameterError, Pipeli
 from pipeline.geometry import angle_swept, classify, encapsulation_of, polygon_centroid, wet_polyline
 from pipeline.outputs import atomic_output_dir, write_json
 from pipeline.progress import progress as progress_bar
-from pipeline.track.contact import ContactHold, contact_velocity, measure_contacts, project
+from pipeline.track.contact import ContactHold, contact_velocity, jump_limits, measure_contacts, project
 from pipeline.track.drop import Circle, fit_drop, rough_drop
 from pipeline.track.image import frame_quality, make_normalizer
 from pipeline.track.settings import TrackSettings
@@ -506,7 +506,8 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
             if cr is None:
                 continue
             (cr.s_left, cr.s_right), released = hold.apply(
-                (cr.s_left, cr.s_right), cr.agree, prev_contacts, vel_c, None if n_contact <= 3 else max(4.0, 0.25 * r_est))
+                (cr.s_left, cr.s_right), cr.agree, prev_contacts, vel_c,
+                None if n_contact <= 3 else jump_limits(prev_contacts, prev2_contacts, r_est))
             if released:
                 prev_contacts = None   # the motion prediction restarts from the released measurement
             cont[i] = cr
