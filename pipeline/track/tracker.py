@@ -22,7 +22,7 @@ from pipeline.outputs import atomic_output_dir, write_json
 from pipeline.progress import progress as progress_bar
 from pipeline.track.contact import ContactHold, contact_velocity, jump_limits, measure_contacts, project
 from pipeline.track.drop import Circle, fit_drop, rough_drop
-from pipeline.track.image import frame_quality, make_normalizer
+from pipeline.track.image import frame_quality, make_normalizer, sample
 from pipeline.track.settings import TrackSettings
 from pipeline.track.strip import StripState, arc_length, measure_rest, resample, update_strip
 from pipeline.track.trajectory import fit_ballistic, impact_instant
@@ -679,12 +679,20 @@ def _track_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None
 
     The prediction moves every node by its last motion, damped (x 0.8) and
     capped to half the normal search window.  Where the last motion was
-    faster than that (a dry arm turning fast), the frame is also tracked from
-    the prediction capped to twice the window, and the result that sees more
-    of the strip (fraction of nodes with an edge; ties: the length nearer
-    the rest length) is kept: the larger step follows a fast arm, the
-    smaller one does not overshoot where the strip passes into the drop's
-    silhouette, which has no edge of the strip's to stop it.
+    faster than that (a dry arm turning fast) and no dry part of the result
+    lies hidden inside the drop's silhouette, the frame is also tracked from
+    the prediction capped to twice the window: the larger step follows a
+    fast arm, the smaller one does not overshoot where the strip passes into
+    the drop's silhouette, which has no edge of the strip's to stop it.  Of
+    the two, the one with fewer interior nodes off the strip (on the
+    background, :func:`_off_strip`: both runs may see edges along the same
+    share of the chain while one has bent an end off the strip; frontlit
+    wrapping fold, frame 25: the small step's tip 6.8 px off with two nodes
+    on the background, the large step's 1.0 px) is kept; equal: the larger
+    step's when it sees more of the strip (fraction of nodes with an edge,
+    by more than 0.01), its length is within 1 % of the rest length or
+    nearer it than the smaller step's (a held length, an end lost, counting
+    as 3 % off: :func:`_length_error`) and it hides at most one node.
     """
     def run(cap):
         pred = state
@@ -702,9 +710,37 @@ def _track_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None
             np.max(np.hypot(*(state.nodes - prev_nodes).T)) <= 0.5 * s.search_px:
         return new
     alt = run(2.0)
+    if alt.hidden_nodes > 1:
+        return new
+    off_new, off_alt = _off_strip(F, new), _off_strip(F, alt)
+    if off_alt != off_new:
+        return alt if off_alt < off_new else new
     ref = state.rest_length or state.length
-    len_ok = abs(alt.length / ref - 1.0) <= max(0.01, abs(new.length / ref - 1.0))
-    return alt if alt.hidden_nodes <= 1 and len_ok and alt.observed > new.observed + 0.01 else new
+    len_ok = abs(alt.length / ref - 1.0) <= max(0.01, _length_error(new, ref))
+    return alt if len_ok and alt.observed > new.observed + 0.01 else new
+
+
+def _length_error(st: StripState, ref: float) -> float:
+    """Relative departure of a tracked chain's measured length from ``ref``.
+
+    A chain held to its length (``held``: it departed by more than 3 %, an
+    end was lost) counts as departing by that much, not by the zero of the
+    held length.
+    """
+    err = abs(st.length / ref - 1.0)
+    return max(err, 0.03) if st.held else err
+
+
+def _off_strip(F: np.ndarray, st: StripState) -> int:
+    """Interior nodes of a tracked chain lying on the background, off the strip.
+
+    The feature map is sampled at the nodes (the end nodes, on the half-way
+    crossing of the tips, left out): a node below half the strip's level
+    lies off the strip and the drop, i.e. the chain left the strip there (an
+    end bent away from the arm it should follow).
+    """
+    v = sample(F, st.nodes[1:-1, 0], st.nodes[1:-1, 1], fill=0.0)
+    return int(np.count_nonzero(v < 0.5 * st.level))
 
 
 def _first_maximum(delta: np.ndarray, window: int) -> tuple[int, float]:
