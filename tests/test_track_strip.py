@@ -211,3 +211,42 @@ def test_gap_lift_over_a_mirror_counts_only_a_resolved_gap(lift):
         assert np.all(np.abs(np.nan_to_num(off, nan=0.0) - lift) < 0.35), off
     else:
         assert np.isfinite(off).all() and np.max(np.abs(off - lift)) < 0.45, off
+
+
+def test_tip_nodes_put_on_the_observed_axis():
+    """The tip nodes (no profile of their own) keep the prediction's shape; where the nodes inward of a
+    tip have both edges clean and the prediction was capped there (bent), they are put on the straight
+    line through those nodes, so that the end is searched along the strip, not out of its side."""
+    from pipeline.track.strip import _tips_on_axis
+
+    s = np.arange(20) * 2.0
+    d = np.array([np.cos(0.6), np.sin(0.6)])
+    nodes = s[:, None] * d[None, :]
+    bent = nodes.copy()
+    bent[:2] += [[3.0, -2.0], [1.5, -1.0]]   # left tip bent off the axis
+    bent[-2:] += [[0.5, 2.0], [1.0, 4.0]]     # right tip bent off the axis
+    paired = np.ones(20, bool)
+    out = _tips_on_axis(bent, paired, 2, 6)
+    assert np.allclose(out, nodes, atol=1e-9)
+    # an end whose inward nodes are not all seen with both edges (on the drop's outline) is left alone
+    paired[15] = False
+    out = _tips_on_axis(bent, paired, 2, 6)
+    assert np.allclose(out[:2], nodes[:2], atol=1e-9) and np.allclose(out[-2:], bent[-2:])
+    # an end whose prediction was not capped is not bent by it: left alone
+    capped = np.zeros(20, bool)
+    capped[0] = True
+    out = _tips_on_axis(bent, np.ones(20, bool), 2, 6, capped)
+    assert np.allclose(out[:2], nodes[:2], atol=1e-9) and np.allclose(out[-2:], bent[-2:])
+
+
+def test_end_inside_a_dark_silhouette_is_not_pushed_out():
+    """Beyond an end that stands inside the drop's dark silhouette the next crossing is the silhouette's
+    outline: the end is not extended to it."""
+    from pipeline.track.strip import find_ends
+
+    F = np.zeros((60, 120), np.float32)
+    F[28:33, 20:70] = 0.8          # the strip, ending at x = 70
+    F[10:50, 60:100] = 0.9         # a dark silhouette around and beyond its end
+    nodes = np.column_stack([np.linspace(24, 66, 22), np.full(22, 30.0)])
+    el, er = find_ends(F, nodes, 0.8, 6.0)
+    assert er <= 0.0, er

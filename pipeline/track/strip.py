@@ -607,12 +607,18 @@ def find_ends(feature: np.ndarray, nodes: np.ndarray, level: float, search: floa
         start = int(np.nonzero(inside & (vals > mid))[0][-1])
         rest = np.nonzero(vals[start:] < mid)[0]
         if rest.size == 0:
-            out.append(float(u[-1]))
-            continue
-        i = start + int(rest[0])
-        p0, p1 = vals[i - 1], vals[i]
-        frac = (p0 - mid) / (p0 - p1) if p0 != p1 else 0.5
-        out.append(float(u[i - 1] + step * frac))
+            ext = float(u[-1])
+        else:
+            i = start + int(rest[0])
+            p0, p1 = vals[i - 1], vals[i]
+            frac = (p0 - mid) / (p0 - p1) if p0 != p1 else 0.5
+            ext = float(u[i - 1] + step * frac)
+        if outside >= 0.3 * level:
+            # dark beyond the end: the end stands inside the drop's silhouette, and the crossing
+            # ahead is the silhouette's outline, not the strip's end (an arm in a liquid cap would
+            # be drawn out along the outline): the end may be pulled in, not pushed out
+            ext = min(ext, 0.0)
+        out.append(ext)
     return out[0], out[1]
 
 
@@ -620,7 +626,7 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
                  smooth: float = 1.0, single_max: float = 1.5,
                  wet: tuple[float, float] | None = None,
                  floor: tuple[float, float] | None = None, noise: float | None = None,
-                 previous: np.ndarray | None = None) -> StripState:
+                 previous: np.ndarray | None = None, capped: np.ndarray | None = None) -> StripState:
     """Track the centreline into a new frame, starting from ``state``.
 
     Parameters
@@ -651,6 +657,10 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         The previous frame's centreline without the velocity prediction: the
         shape a dry end hidden inside the drop's silhouette keeps (see
         :func:`carry_hidden_ends`; default: ``state.nodes``).
+    capped : ndarray of bool, shape (M,), optional
+        Nodes whose predicted motion was capped: where an end's nodes were,
+        the prediction is bent there, and the tip nodes are put on the
+        strip's observed axis (:func:`_tips_on_axis`).
 
     Returns
     -------
@@ -768,11 +778,12 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
                               rest_length=state.rest_length)
         idx = np.arange(m)
         okn = w > 0
+        paired = w >= 1.0   # both edges clean (against the background on both sides)
+        nfit = max(3, int(round(12.0 / spacing)))
         if not okn.all():
             filled = np.interp(idx, idx[okn], delta[okn])
             # beyond the last observed nodes: linear extrapolation (a rotating arm)
             obs_i = idx[okn]
-            nfit = max(3, int(round(12.0 / spacing)))
             for end_sel, side in ((idx < obs_i[0], obs_i[:nfit]), (idx > obs_i[-1], obs_i[-nfit:])):
                 if end_sel.any() and side.size >= 2:
                     xs_ = side.astype(float)
@@ -785,6 +796,10 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         if smooth > 0:
             delta = gaussian_filter1d(delta * w, smooth, mode="nearest") / gaussian_filter1d(w, smooth, mode="nearest")
         nodes = nodes + delta[:, None] * q
+        # the tip nodes follow the prediction's shape (bent on a fast-turning arm): put them on
+        # the strip's axis observed next to them, so that the end is searched along the strip
+        if capped is not None:
+            nodes = _tips_on_axis(nodes, paired, tip, nfit, capped)
         if floor is not None:
             nodes[:, 1] = np.minimum(nodes[:, 1], floor[0] * nodes[:, 0] + floor[1])
         for _chase in range(3):
@@ -819,6 +834,65 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
     return StripState(nodes=nodes, thickness=thickness, level=state.level, length=length,
                       observed=observed, thickness_clean=thickness_clean, rest_length=ref, held=held,
                       hidden_nodes=_hidden_beyond(hidden_dry, np.linspace(0.0, state.length, m), wet))
+
+
+def _tips_on_axis(nodes: np.ndarray, paired: np.ndarray, tip: int, span: int,
+                  capped: np.ndarray | None = None) -> np.ndarray:
+    """The unobserved tip nodes of each end put on the strip's axis next to them.
+
+    The ``tip`` end nodes have no profile of their own (their normals cross
+    the tip): they take the displacement of the observed nodes inward,
+    extrapolated, i.e. they keep the shape of the prediction.  A fast-turning
+    arm predicted from its last motion (capped) is bent there, and the end,
+    searched along the chain's end tangent, is then found where that line
+    leaves the strip's side, short of the tip (1-7 px on the wrapping fold's
+    arms, tips moving 10-16 px a frame), and the end is lost frame after
+    frame.  Where the ``span`` nodes inward of the tip all have both edges
+    clean (the strip against the background on both sides: its own axis,
+    not an edge shared with the drop's outline), the tip nodes are placed on
+    the straight line fitted to those nodes (principal axis), at their node
+    spacing.  Elsewhere (an end on or inside the drop's
+    silhouette) the tip is left as it is.
+
+    Parameters
+    ----------
+    nodes : ndarray, shape (M, 2)
+        The chain after this round's displacements, px.
+    paired : ndarray of bool, shape (M,)
+        Nodes observed with both edges clean this round.
+    tip : int
+        Tip nodes at each end.
+    span : int
+        Nodes inward of the tip the axis is fitted to.
+
+    Returns
+    -------
+    ndarray, shape (M, 2)
+    """
+    m = nodes.shape[0]
+    if m < tip + span + 1:
+        return nodes
+    out = nodes.copy()
+    for side in (0, 1):
+        sel = np.arange(tip, tip + span) if side == 0 else np.arange(m - tip - span, m - tip)
+        if not paired[sel].all():
+            continue
+        near = np.arange(0, tip + span) if side == 0 else np.arange(m - tip - span, m)
+        if capped is not None and not capped[near].any():
+            continue   # the prediction moved this end as it was: not bent
+        p = nodes[sel]
+        c = p.mean(axis=0)
+        _, _, vt = np.linalg.svd(p - c, full_matrices=False)
+        d = vt[0]
+        inner, outer = (sel[0], sel[-1]) if side == 0 else (sel[-1], sel[0])
+        if np.dot(nodes[inner] - nodes[outer], d) < 0:
+            d = -d   # pointing out of the chain at this end
+        gap = float(np.mean(np.hypot(*np.diff(p, axis=0).T)))   # the node spacing there
+        base = c + np.dot(nodes[inner] - c, d) * d
+        k = np.arange(1, tip + 1)
+        idx = inner - k if side == 0 else inner + k
+        out[idx] = base + (k * gap)[:, None] * d
+    return out
 
 
 def _hidden_beyond(hidden: np.ndarray, s_nodes: np.ndarray, wet, meniscus: float = 4.0) -> int:

@@ -696,14 +696,17 @@ def _track_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None
     """
     def run(cap):
         pred = state
+        capped = None
         if prev_nodes is not None:
             vel = state.nodes - prev_nodes
             sp = np.hypot(vel[:, 0], vel[:, 1])
+            capped = sp > cap * s.search_px
             vel = 0.8 * vel * np.minimum(1.0, cap * s.search_px / np.maximum(sp, 1e-9))[:, None]
             pred = StripState(state.nodes + vel, state.thickness, state.level, state.length,
                               thickness_clean=state.thickness_clean, rest_length=state.rest_length)
         return update_strip(F, pred, s.search_px, s.strip_iterations if prev_nodes is not None else 1,
-                            s.smooth_nodes, wet=wet, floor=floor, noise=noise, previous=state.nodes)
+                            s.smooth_nodes, wet=wet, floor=floor, noise=noise, previous=state.nodes,
+                            capped=capped)
 
     new = run(0.5)
     if prev_nodes is None or new.hidden_nodes > 1 or \
