@@ -712,9 +712,25 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             # outline.  Not on a dry end hidden inside the silhouette (2 or more nodes dark on both
             # sides): that end is carried by continuity (carry_hidden_ends)
             o_far = np.where(use_top, o_b, o_t)
-            for dry in (s_nodes < wet[0] - 2.0 - MENISCUS_PX, s_nodes > wet[1] + 2.0 + MENISCUS_PX):
+            in_cap = ~both & off_floor & (o_far > 0.7 * state.level)
+            for side in (0, 1):
+                if side == 0:
+                    dry = s_nodes < wet[0] - 2.0 - MENISCUS_PX
+                    near = np.flatnonzero(~dry & (s_nodes < wet[0] - 2.0))
+                else:
+                    dry = s_nodes > wet[1] + 2.0 + MENISCUS_PX
+                    near = np.flatnonzero(~dry & (s_nodes > wet[1] + 2.0))[::-1]
                 if np.count_nonzero(dry & (dark_both | hidden_dry)) < 2:
-                    single = np.where(dry & off_floor & (o_far > 0.7 * state.level), np.nan, single)
+                    cap = dry & in_cap
+                    # next to the contact line the meniscus darkens the strip's side as well, so
+                    # a dark side there is the cap only where it continues the cap's run from
+                    # beyond (the cap bulging past the arm down to the contact line: its outline
+                    # runs 1-3 px off the strip there, and taking it bends the arm outwards)
+                    before = (near[0] - 1 if side == 0 else near[0] + 1) if near.size else -1
+                    if 0 <= before < m and cap[before]:
+                        run = np.cumprod(in_cap[near]).astype(bool)
+                        cap[near[run]] = True
+                    single = np.where(cap, np.nan, single)
         delta = np.where(both, c_both, single)
         w = np.where(both, 1.0, np.where(np.isfinite(single), 0.5, 0.0))
         if floor is not None:
