@@ -177,3 +177,54 @@ def test_jump_limits_follow_the_contact_lines_speed():
     assert jump_limits((95.0, 305.0), (103.0, 299.0), 60.0) == (8.0, 6.0)
     # speed unknown: R/4
     assert jump_limits((95.0, 305.0), None, 60.0) == (15.0, 15.0)
+
+
+def test_outline_rays_find_the_free_surface_and_drop_rays_into_the_strip_or_out_of_view():
+    """A blurred disc of radius 40 px: every ray's edge lies on the circle (sub-pixel); rays that run into
+    the strip band before leaving the disc, and rays that leave the image, give no point."""
+    from scipy.ndimage import gaussian_filter
+
+    from pipeline.track.contact import outline_rays
+    k = 4
+    yy, xx = (np.mgrid[0:220 * k, 0:300 * k] + 0.5) / k - 0.5
+
+    def disc_at(cx, cy):
+        d = (np.hypot(xx - cx, yy - cy) < 40.0).astype(float)
+        return gaussian_filter(d, 1.0 * k).reshape(220, k, 300, k).mean(axis=(1, 3)).astype(np.float32)
+
+    F = disc_at(150.3, 100.6)
+    band = np.zeros((220, 300), np.uint8)
+    pts = outline_rays(F, (150.0, 100.0), 40.0, 0.5, band)
+    assert len(pts) == 128
+    r = np.hypot(pts[:, 0] - 150.3, pts[:, 1] - 100.6)
+    assert np.max(np.abs(r - 40.0)) < 0.15
+    # a strip band across the disc's lower part: the rays crossing it inside the disc are dropped
+    band[125:130] = 1
+    pts = outline_rays(F, (150.0, 100.0), 40.0, 0.5, band)
+    assert 60 < len(pts) < 128 and np.all(pts[:, 1] < 125 - 1.5)
+    # the disc near the image's top border: rays running out of the image are dropped
+    # (the rays run to 1.9 R + 3 px = 79 px: those rising by more than 45 px over that leave the image)
+    pts = outline_rays(disc_at(150.3, 45.6), (150.0, 45.0), 40.0, 0.5, np.zeros_like(band))
+    ang = np.linspace(0, 2 * np.pi, 128, endpoint=False)
+    radii = np.arange(0.3 * 40.0, 1.9 * 40.0 + 3, 0.35)
+    in_view = 45.0 + np.sin(ang) * radii[-1] >= 0.0
+    assert len(pts) == int(in_view.sum()) < 128
+    r = np.hypot(pts[:, 0] - 150.3, pts[:, 1] - 45.6)
+    assert np.max(np.abs(r - 40.0)) < 0.15
+
+
+def test_frame_quality_levels_from_the_histogram():
+    """Blank, black and saturated frames are not usable; a frame with an image is; the saturated fraction
+    is counted at full scale (8 and 16 bit)."""
+    from pipeline.track.image import frame_quality
+    rng = np.random.default_rng(0)
+    for dt, full in ((np.uint8, 255), (np.uint16, 4095)):
+        img = (rng.random((64, 128)) * 0.6 * full).astype(dt)
+        img[:, :8] = full
+        ok, sat = frame_quality(img, full)
+        assert ok and abs(sat - 8 / 128) < 0.02
+        assert not frame_quality(np.zeros((64, 128), dt), full)[0]
+        assert not frame_quality(np.full((64, 128), full, dt), full)[0]
+        flat = np.full((64, 128), full // 2, dt)
+        flat[0, 0] = full   # one hot pixel is not an image
+        assert not frame_quality(flat, full)[0]

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from numba import njit
 from scipy.spatial import cKDTree
 
 from pipeline.track.drop import fit_circle_robust
@@ -83,31 +84,49 @@ def outline_rays(feature: np.ndarray, seed: tuple[float, float], radius: float, 
     px = seed[0] + np.cos(ang)[:, None] * radii[None, :]
     py = seed[1] + np.sin(ang)[:, None] * radii[None, :]
     prof = sample(feature, px, py, fill=0.0)
-    ix = np.clip(np.rint(px).astype(np.intp), 0, w - 1)
-    iy = np.clip(np.rint(py).astype(np.intp), 0, h - 1)
-    inb = band[iy, ix] > 0
-    outside = (px < 0) | (px > w - 1) | (py < 0) | (py > h - 1)
-    stop = inb | outside
-    k = radii.size
-    jb = np.where(stop.any(axis=1), np.argmax(stop, axis=1), k)
-    above = prof >= level
-    trans = above[:, :-1] & ~above[:, 1:]
-    jj = np.arange(k - 1)[None, :]
-    clear_i = int(np.ceil(clearance / step))
-    trans &= jj < (jb[:, None] - clear_i)
-    # a ray that meets the image border before its edge is clipped
-    trans &= ~(outside.any(axis=1)[:, None] & (jb[:, None] < k))
-    ok = trans.any(axis=1)
-    j = (k - 2) - np.argmax(trans[:, ::-1], axis=1)
-    rows = np.nonzero(ok)[0]
-    j = j[ok]
-    p0 = prof[rows, j]
-    p1 = prof[rows, j + 1]
-    den = np.where(np.abs(p0 - p1) < 1e-9, 1e-9, p0 - p1)
-    f = np.clip((p0 - level) / den, 0.0, 1.0)
-    r = radii[j] + f * step
-    a = ang[rows]
-    return np.column_stack([seed[0] + np.cos(a) * r, seed[1] + np.sin(a) * r])
+    r = _rays_kernel(prof, px, py, band, float(level), radii, float(step), int(np.ceil(clearance / step)))
+    ok = np.isfinite(r)
+    a = ang[ok]
+    return np.column_stack([seed[0] + np.cos(a) * r[ok], seed[1] + np.sin(a) * r[ok]])
+
+
+@njit(cache=True)
+def _rays_kernel(prof, px, py, band, level, radii, step, clear_i):
+    """Outermost edge on each ray before it meets the strip band (see :func:`outline_rays`).
+
+    A ray that leaves the image anywhere along its length is dropped.
+    Returns the edge's distance from the seed per ray, NaN where none.
+    """
+    n, k = prof.shape
+    h, w = band.shape
+    out = np.full(n, np.nan)
+    for i in range(n):
+        jb = k
+        clipped = False
+        for j in range(k):
+            x, y = px[i, j], py[i, j]
+            if x < 0 or x > w - 1 or y < 0 or y > h - 1:
+                clipped = True
+                break
+            if jb == k:
+                ix = min(max(int(np.floor(x + 0.5)), 0), w - 1)
+                iy = min(max(int(np.floor(y + 0.5)), 0), h - 1)
+                if band[iy, ix] > 0:
+                    jb = j
+        if clipped:
+            continue
+        # transitions j -> j + 1 from at/above the level to below it, j < jb - clear_i, outermost first
+        jmax = min(jb - clear_i - 1, k - 2)
+        for j in range(jmax, -1, -1):
+            if prof[i, j] >= level and prof[i, j + 1] < level:
+                p0, p1 = prof[i, j], prof[i, j + 1]
+                den = p0 - p1
+                if abs(den) < 1e-9:
+                    den = 1e-9
+                f = min(max((p0 - level) / den, 0.0), 1.0)
+                out[i] = radii[j] + f * step
+                break
+    return out
 
 
 def project(points: np.ndarray, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -282,7 +301,7 @@ CROSSCHECK_PX = 3.0
 def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_level: float,
                      s_mid: float, seed: tuple[float, float], radius: float, offsets: tuple,
                      outlier_sigma: float = 3.0, prev: tuple[float, float] | None = None,
-                     velocity: tuple[float, float] | None = None) -> ContactResult | None:
+                     velocity: tuple[float, float] | None = None, held: bool = False) -> ContactResult | None:
     """Contact lines of one frame after impact (not yet held against jumps: see :class:`ContactHold`).
 
     The crossings of the free-surface circle with the wet face (the
@@ -314,10 +333,17 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
     velocity : (v_left, v_right), optional
         Predicted motion of the contact lines this frame, px/frame (the last
         motion, damped: see :func:`contact_velocity`); None: 0.
+    held : bool
+        A side is held by :class:`ContactHold`: the run is measured even
+        where the circle's crossings lie near their prediction (its
+        agreement with the circle can release the hold).
 
     Returns
     -------
-    ContactResult or None when no drop is attached to the strip.
+    ContactResult or None when no drop is attached to the strip.  Where the
+    circle's crossings both lie within ``CROSSCHECK_PX`` of the prediction
+    and no side is held, the run is not measured (it costs about 0.4 ms a
+    frame) and ``agree`` is (False, False).
     """
     h, w = feature.shape
     level = 0.5 * rim_level
@@ -328,7 +354,8 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
     circle = None
     centroid = None
     result = None
-    run = run_contacts(feature, nodes, half, level, offsets, s_mid)
+    run = None
+    run_done = False
     if pts.shape[0] >= 12:
         cx, cy, cr, keep = fit_circle_robust(pts[:, 0], pts[:, 1], outlier_sigma)
         res = np.hypot(pts[keep, 0] - cx, pts[keep, 1] - cy) - cr
@@ -340,8 +367,13 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
                 method = "circle"
                 pair = list(cr_pair)
                 agree = [False, False]
+                v = (0.0, 0.0) if velocity is None else velocity
+                # the run is measured where the circle alone is not trusted: no prediction yet, a
+                # side held, or a crossing off its prediction by more than CROSSCHECK_PX
+                if prev is None or held or any(abs(pair[k] - prev[k] - v[k]) > CROSSCHECK_PX for k in range(2)):
+                    run = run_contacts(feature, nodes, half, level, offsets, s_mid)
+                    run_done = True
                 if run is not None:
-                    v = (0.0, 0.0) if velocity is None else velocity
                     for k in range(2):
                         agree[k] = abs(pair[k] - run[k]) <= CROSSCHECK_PX
                         pred = None if prev is None else prev[k] + v[k]
@@ -359,6 +391,8 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
             free = np.vstack([free, face]) if face.size else free
         centroid = (float(free[:, 0].mean()), float(free[:, 1].mean()))
     if result is None:
+        if not run_done:
+            run = run_contacts(feature, nodes, half, level, offsets, s_mid)
         if run is None:
             return None
         result = ContactResult(run[0], run[1], circle, None, "run")

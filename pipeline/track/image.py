@@ -186,6 +186,11 @@ def frame_quality(frame: np.ndarray, full_scale: float) -> tuple[bool, float]:
     """
     sub = frame[::4, ::4]
     sat = float(np.count_nonzero(sub >= full_scale)) / sub.size
-    lo, hi = np.percentile(sub, [0.5, 99.5])
+    if sub.dtype.kind == "u" and sub.dtype.itemsize <= 2:
+        # integer frames: the 0.5 and 99.5 % levels from a histogram (np.percentile costs ~0.15 ms a frame)
+        cdf = np.cumsum(np.bincount(sub.ravel()))
+        lo, hi = np.searchsorted(cdf, [0.005 * sub.size, 0.995 * sub.size])
+    else:
+        lo, hi = np.percentile(sub, [0.5, 99.5])
     usable = (hi - lo) > 0.05 * full_scale
     return bool(usable), sat

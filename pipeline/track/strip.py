@@ -574,6 +574,15 @@ def _end_along_row(f: np.ndarray, c: int, a: float, b: float, level: float, dire
     return float(xs[i - 1] + direction * 0.25 * frac)
 
 
+def _median(x: np.ndarray) -> float:
+    """Median of a small 1-D array (np.median's overhead is ~15 us a call; this is called per frame)."""
+    v = np.sort(x)
+    n = v.size
+    if n == 0:
+        return float("nan")
+    return float(0.5 * (v[(n - 1) // 2] + v[n // 2]))
+
+
 def find_ends(feature: np.ndarray, nodes: np.ndarray, level: float, search: float,
               step: float = 0.25) -> tuple[float, float]:
     """How far each end of the line lies beyond the chain's end nodes, px.
@@ -592,11 +601,11 @@ def find_ends(feature: np.ndarray, nodes: np.ndarray, level: float, search: floa
     for end, tan in ((nodes[0], -t[0]), (nodes[-1], t[-1])):
         u = np.arange(-6.0, search + 6.0, step)
         vals = sample(feature, end[0] + tan[0] * u, end[1] + tan[1] * u, fill=0.0)
-        outside = float(np.median(vals[u > search + 3]))
+        outside = _median(vals[u > search + 3])
         # the line's level measured locally, a few px inside the end (blur lowers a thin
         # strip's level below the core level; a global level would put the end inside),
         # where the end stands clear against the background (not inside the drop's silhouette)
-        local = float(np.median(vals[(u >= -6.0) & (u <= -2.5)]))
+        local = _median(vals[(u >= -6.0) & (u <= -2.5)])
         clear = outside < 0.3 * level and local > 0.5 * level
         lvl = local if clear else level
         mid = 0.5 * (lvl + outside)
@@ -814,7 +823,7 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         nodes = nodes + delta[:, None] * q
         # the tip nodes follow the prediction's shape (bent on a fast-turning arm): put them on
         # the strip's axis observed next to them, so that the end is searched along the strip
-        if capped is not None:
+        if capped is not None and capped.any():
             nodes = _tips_on_axis(nodes, paired, tip, nfit, capped)
         if floor is not None:
             nodes[:, 1] = np.minimum(nodes[:, 1], floor[0] * nodes[:, 0] + floor[1])

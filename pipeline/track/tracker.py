@@ -501,7 +501,8 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
             rec_phase[i] = "contact"
             vel_c = contact_velocity(prev_contacts, prev2_contacts)
             cr = measure_contacts(F, state.nodes, 0.5 * state.thickness, rim if rim else 0.8, s_mid, seed, r_est,
-                                  s.contact_offsets_px, s.outlier_sigma, prev_contacts, velocity=vel_c)
+                                  s.contact_offsets_px, s.outlier_sigma, prev_contacts, velocity=vel_c,
+                                  held=any(hold.held))
             n_contact += 1
             if cr is None:
                 continue
@@ -679,9 +680,12 @@ def _track_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None
 
     The prediction moves every node by its last motion, damped (x 0.8) and
     capped to half the normal search window.  Where the last motion was
-    faster than that (a dry arm turning fast) and no dry part of the result
-    lies hidden inside the drop's silhouette, the frame is also tracked from
-    the prediction capped to twice the window: the larger step follows a
+    faster than that (a dry arm turning fast), no dry part of the result
+    lies hidden inside the drop's silhouette and the result shows a sign of
+    a lost part (a node off the strip, a fraction of nodes with an edge
+    below the last frame's by more than 0.01, a length off the rest length
+    by more than 0.5 %), the frame is also tracked from the prediction
+    capped to twice the window: the larger step follows a
     fast arm, the smaller one does not overshoot where the strip passes into
     the drop's silhouette, which has no edge of the strip's to stop it.  Of
     the two, the one with fewer interior nodes off the strip (on the
@@ -712,13 +716,16 @@ def _track_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None
     if prev_nodes is None or new.hidden_nodes > 1 or \
             np.max(np.hypot(*(state.nodes - prev_nodes).T)) <= 0.5 * s.search_px:
         return new
+    ref = state.rest_length or state.length
+    off_new = _off_strip(F, new)
+    if off_new == 0 and new.observed >= state.observed - 0.01 and _length_error(new, ref) <= 0.005:
+        return new   # no sign of a lost part: the small step followed
     alt = run(2.0)
     if alt.hidden_nodes > 1:
         return new
-    off_new, off_alt = _off_strip(F, new), _off_strip(F, alt)
+    off_alt = _off_strip(F, alt)
     if off_alt != off_new:
         return alt if off_alt < off_new else new
-    ref = state.rest_length or state.length
     len_ok = abs(alt.length / ref - 1.0) <= max(0.01, _length_error(new, ref))
     return alt if len_ok and alt.observed > new.observed + 0.01 else new
 
