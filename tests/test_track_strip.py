@@ -250,3 +250,34 @@ def test_end_inside_a_dark_silhouette_is_not_pushed_out():
     nodes = np.column_stack([np.linspace(24, 66, 22), np.full(22, 30.0)])
     el, er = find_ends(F, nodes, 0.8, 6.0)
     assert er <= 0.0, er
+
+
+@pytest.mark.parametrize("d, off", [(8.0, 2.0), (10.0, 1.0)])
+def test_spread_edges_of_a_smeared_strip(d, off):
+    """A strip 4 px thick (level 0.75) moving ``d`` px across itself during the exposure, blurred
+    1.5 px: its profile is a plateau about 0.75 h / d high (0.4-0.5 of the level) and d wide.  The
+    half-way of the level lies above it (no edges); with ``spread`` the edges are taken relative to the
+    profile's own peak: their midpoint is the strip at mid-exposure (centre row 30.4, the nodes ``off``
+    px from it: the edges are searched up to 2 h + 6 px from the smear's highest sample), within 0.2 px
+    on average and 0.5 px in every profile, and their distance the one :func:`spread_width` expects from the peak
+    within 1.5 px (the noise on the plateau moves the peak)."""
+    from pipeline.track.strip import edges_along_normals, spread_width
+    k, h, level = 8, 4.0, 0.75
+    yy = (np.arange(60 * k) + 0.5) / k - 0.5
+    yc = 30.4
+    # the box of the strip (h) swept over d: a trapezoid, integral level x h
+    col = np.zeros_like(yy)
+    for t in np.linspace(-0.5, 0.5, 25):
+        col += level * (np.abs(yy - (yc + t * d)) < 0.5 * h)
+    fine = np.repeat((col / 25.0)[:, None], 40 * k, axis=1)
+    F = _blurred(fine, k, 1.5, 0.01, seed=int(d))
+    nodes = np.column_stack([np.arange(10.0, 30.0), np.full(20, yc - off)])
+    normals = np.tile([0.0, -1.0], (20, 1))   # offsets along -y: the centre lies at -off
+    top, bot, peak, *_ = edges_along_normals(F, nodes, normals, 0.5 * h, level, 6.0)
+    assert not np.isfinite(top + bot).any()
+    top, bot, peak, *_ = edges_along_normals(F, nodes, normals, 0.5 * h, level, 6.0, spread=True)
+    assert np.isfinite(top + bot).all(), (top, bot)
+    mid = 0.5 * (top + bot) + off
+    assert abs(mid.mean()) < 0.2 and np.all(np.abs(mid) < 0.5), mid
+    assert np.all(np.abs((top - bot) - spread_width(h, level, peak)) < 1.5), (top - bot, peak)
+    assert np.all(np.abs((top - bot) - (d - 0.25 * h)) < 1.5), top - bot

@@ -94,15 +94,24 @@ def resample(nodes: np.ndarray, m: int) -> np.ndarray:
     return np.column_stack([np.interp(u, s, nodes[:, 0]), np.interp(u, s, nodes[:, 1])])
 
 
+#: a profile across the strip whose peak is below this fraction of the strip's level has its
+#: contrast spread wider than the strip by blur (a fast arm's motion during the exposure): its
+#: edges are taken relative to its own peak (see :func:`edges_along_normals`, ``spread``)
+SPREAD_PEAK = 0.8
+#: ... and below this fraction of the level it holds no strip (an arm moving by 3 h during the
+#: exposure still keeps about a third of its contrast)
+SPREAD_WEAK = 0.25
+
+
 @njit(cache=True)
-def _edges_kernel(prof, win_i, half_i, nb, reach_i, level, min_contrast, lo_i, hi_i):
+def _edges_kernel(prof, win_i, half_i, nb, reach_i, level, min_contrast, lo_i, hi_i, spread):
     """Edge search on normal profiles (see :func:`edges_along_normals`).
 
     prof : (M, K) float32 profiles, centre at K // 2.  lo_i, hi_i : (M,) int,
     the range of indices where the core may lie (the core search is clipped
     to it).  Returns fractional indices of the upper (increasing index) and
-    lower edges (NaN where hidden or absent), the core level and the levels
-    beyond each edge.
+    lower edges (NaN where hidden or absent), the core level (``spread``: the
+    profile's peak across the strip) and the levels beyond each edge.
     """
     m, k = prof.shape
     c = k // 2
@@ -133,7 +142,23 @@ def _edges_kernel(prof, win_i, half_i, nb, reach_i, level, min_contrast, lo_i, h
                     best = prof[i, j]
                     j0 = j
         core[i] = prof[i, j0]
-        weak = core[i] < 0.5 * lvl
+        lvl_i = lvl
+        if spread:
+            # the profile's own peak across the strip (within h/2 of the core, above the floor):
+            # motion across a fast arm during the exposure spreads the strip's contrast over the
+            # distance it moves and lowers its peak.  Below SPREAD_PEAK of the level, the level's
+            # half-way would lie near or above the lowered top, where noise moves the crossing
+            # most or none is found: the edges are taken at the same fraction of the profile's own
+            # peak as the half-way of the level is of a peak at SPREAD_PEAK (no jump there)
+            pk = core[i]
+            for j in range(max(0, j0 - half_i, lo_i[i]), min(k - 1, j0 + half_i, hi_i[i]) + 1):
+                if prof[i, j] > pk:
+                    pk = prof[i, j]
+            core[i] = pk
+            lvl_i = min(lvl, pk / SPREAD_PEAK)
+            weak = pk < SPREAD_WEAK * lvl
+        else:
+            weak = core[i] < 0.5 * lvl
         for sign in (1, -1):
             a = j0 + sign * (half_i + nb)
             b = j0 + sign * (half_i + 2 * nb)
@@ -149,10 +174,23 @@ def _edges_kernel(prof, win_i, half_i, nb, reach_i, level, min_contrast, lo_i, h
                 out_t[i] = out
             else:
                 out_b[i] = out
+            lim = j0 + sign * reach_i
+            if lvl_i < lvl:
+                # spread: just beyond the strip's thickness still lies on the smear; the level
+                # beyond is the lowest one along the search (a 3-sample mean, against noise),
+                # which must lie clearly below the smear's peak
+                lo = max(0, min(j0 + sign, lim))
+                hi = min(k - 1, max(j0 + sign, lim))
+                out = 1e30
+                for j in range(lo + 1, hi):
+                    v = (prof[i, j - 1] + prof[i, j] + prof[i, j + 1]) / 3.0
+                    if v < out:
+                        out = v
+                if out > 0.5 * core[i]:
+                    continue
             if weak or lvl - out <= min_contrast * lvl:
                 continue
-            mid = 0.5 * (lvl + out)
-            lim = j0 + sign * reach_i
+            mid = 0.5 * (lvl_i + out)
             j = j0 + sign
             cap = max(core[i], lvl) + 0.1 * lvl
             while 0 <= j < k and (j - lim) * sign <= 0:
@@ -217,7 +255,8 @@ def _first_crossing(prof: np.ndarray, start: np.ndarray, mid: np.ndarray, direct
 
 def edges_along_normals(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray,
                         half: float, level: float, search: float, step: float = 0.5,
-                        min_contrast: float = 0.2, floor: tuple[float, float] | None = None):
+                        min_contrast: float = 0.2, floor: tuple[float, float] | None = None,
+                        spread: bool = False):
     """Sub-pixel upper and lower edges of the strip along each node's normal.
 
     Parameters
@@ -244,6 +283,24 @@ def edges_along_normals(feature: np.ndarray, nodes: np.ndarray, normals: np.ndar
         lifts off faster than a node's prediction); the edges themselves are
         still searched on the whole profile (the lower edge against a grey
         support).
+    spread : bool
+        Allow for a strip whose contrast blur has spread wider than the strip
+        (an arm turning fast moves by more than its thickness during the
+        exposure: its profile is a plateau lowered to about ``level`` h / d,
+        d the distance moved, keeping its integral).  Where a profile's peak
+        (within h/2 of its core) is below ``SPREAD_PEAK`` of ``level``, its
+        edges are the crossings of the level half-way between ``peak /
+        SPREAD_PEAK`` and the level beyond (the same fraction of its own
+        peak as the half-way of ``level`` is of a peak at ``SPREAD_PEAK``):
+        the half-way of ``level`` would lie near or above the plateau, where
+        noise moves a crossing most or none is found.  The level beyond is
+        the lowest along the search on that side (just beyond h the profile
+        still lies on the smear), and must be below half the peak (no edge
+        otherwise: the smear runs into something as dark).  Their midpoint is the
+        strip at mid-exposure, their distance about :func:`spread_width`.
+        Profiles whose peak is below ``SPREAD_WEAK`` of ``level`` have no
+        edges.  False: the half-way of ``level`` everywhere, and no edges on
+        a profile whose core is below half the level.
 
     Returns
     -------
@@ -251,7 +308,8 @@ def edges_along_normals(feature: np.ndarray, nodes: np.ndarray, normals: np.ndar
         Offsets (px, along the normal) of the upper and lower edges; NaN where
         that edge is hidden or absent.
     core : ndarray, shape (M,)
-        Core level found in each profile.
+        Core level found in each profile (``spread``: its peak across the
+        strip, within h/2 of the core).
     out_top, out_bot : ndarray, shape (M,)
         Levels just beyond the expected edges.
     """
@@ -278,10 +336,25 @@ def edges_along_normals(feature: np.ndarray, nodes: np.ndarray, normals: np.ndar
     top, bot, core, out_top, out_bot = _edges_kernel(prof, win_i, int(round(half / step)),
                                                      int(round(2.5 / step)),
                                                      int(round((2 * half + search) / step)), lvl, min_contrast,
-                                                     lo_i, hi_i)
+                                                     lo_i, hi_i, bool(spread))
     top = u[0] + top * step
     bot = u[0] + bot * step
     return top, bot, core, out_top, out_bot
+
+
+def spread_width(thickness: float, level: float, peak: np.ndarray) -> np.ndarray:
+    """Expected distance between the edges of a strip whose profile peaks at ``peak``, px.
+
+    Blur keeps the strip's integrated contrast (``level`` x h): a motion by
+    d > h during the exposure spreads it into a plateau about ``level h /
+    d`` high and d wide, with ramps about h wide.  The edges of
+    :func:`edges_along_normals` (``spread``) lie at the fraction ``0.5 /
+    SPREAD_PEAK`` of the peak up the ramps, so about ``h (level / peak - (1
+    / SPREAD_PEAK - 1))`` apart; a peak at or above ``SPREAD_PEAK`` of the
+    level gives h (the plain half-way edges).
+    """
+    r = level / np.maximum(peak, SPREAD_WEAK * level)
+    return thickness * np.maximum(1.0, r - (1.0 / SPREAD_PEAK - 1.0))
 
 
 def ridge_inside(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray, half: float, sign: np.ndarray,
@@ -584,7 +657,7 @@ def _median(x: np.ndarray) -> float:
 
 
 def find_ends(feature: np.ndarray, nodes: np.ndarray, level: float, search: float,
-              step: float = 0.25) -> tuple[float, float]:
+              step: float = 0.25, end_levels: tuple[float, float] | None = None) -> tuple[float, float]:
     """How far each end of the line lies beyond the chain's end nodes, px.
 
     Samples along the tangent from a few px inside each end to ``search`` px
@@ -592,13 +665,24 @@ def find_ends(feature: np.ndarray, nodes: np.ndarray, level: float, search: floa
     (measured 2.5 to 6 px inside the end where the end stands against the
     background, ``level`` elsewhere) and the level beyond.
 
+    Parameters
+    ----------
+    end_levels : (left, right), optional
+        The strip's peak level across it next to each end (see
+        :func:`edges_along_normals`, ``spread``; NaN: unknown), where lower
+        than ``level``: a fast arm's contrast is spread by its motion during
+        the exposure, so its level near the tip is a fraction of ``level``.
+        The level measured inside the end is compared with it (not with
+        ``level``) to tell whether the end stands clear, and it replaces
+        ``level`` where the end does not.
+
     Returns
     -------
     (ext_left, ext_right) : floats, px (negative: the end is inside the chain)
     """
     t, _ = tangents_normals(nodes)
     out = []
-    for end, tan in ((nodes[0], -t[0]), (nodes[-1], t[-1])):
+    for k, (end, tan) in enumerate(((nodes[0], -t[0]), (nodes[-1], t[-1]))):
         u = np.arange(-6.0, search + 6.0, step)
         vals = sample(feature, end[0] + tan[0] * u, end[1] + tan[1] * u, fill=0.0)
         outside = _median(vals[u > search + 3])
@@ -606,8 +690,9 @@ def find_ends(feature: np.ndarray, nodes: np.ndarray, level: float, search: floa
         # strip's level below the core level; a global level would put the end inside),
         # where the end stands clear against the background (not inside the drop's silhouette)
         local = _median(vals[(u >= -6.0) & (u <= -2.5)])
-        clear = outside < 0.3 * level and local > 0.5 * level
-        lvl = local if clear else level
+        lvl_end = level if end_levels is None or not np.isfinite(end_levels[k]) else min(level, end_levels[k])
+        clear = outside < 0.3 * level and local > 0.5 * lvl_end
+        lvl = local if clear else lvl_end
         mid = 0.5 * (lvl + outside)
         inside = u <= 0
         if not (vals[inside] > mid).any():
@@ -622,6 +707,15 @@ def find_ends(feature: np.ndarray, nodes: np.ndarray, level: float, search: floa
             p0, p1 = vals[i - 1], vals[i]
             frac = (p0 - mid) / (p0 - p1) if p0 != p1 else 0.5
             ext = float(u[i - 1] + step * frac)
+            if clear and lvl_end < SPREAD_PEAK * level and lvl > outside:
+                # a spread end (a fast arm): its fall along the tangent is a ramp several px long
+                # (defocus, and the tip's own motion along the arm during the exposure) on a low
+                # plateau, where noise moves a single crossing most; the step of equal area
+                # over the ramp (+-4 px of the crossing) is its half-way point, from all samples
+                win = (u >= ext - 4.0) & (u <= ext + 4.0)
+                if win.sum() > 8:
+                    frac_v = np.clip((vals[win] - outside) / (lvl - outside), 0.0, 1.0)
+                    ext = float(u[win][0] - 0.5 * step + step * frac_v.sum())
         if outside >= 0.3 * level:
             # dark beyond the end: the end stands inside the drop's silhouette, and the crossing
             # ahead is the silhouette's outline, not the strip's end (an arm in a liquid cap would
@@ -687,22 +781,35 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
     seen_first = None
     for _ in range(iterations):
         _, q = tangents_normals(nodes)
-        top, bot, _, o_t, o_b = edges_along_normals(feature, nodes, q, half, state.level, search, floor=floor)
+        top, bot, peak, o_t, o_b = edges_along_normals(feature, nodes, q, half, state.level, search, floor=floor,
+                                                       spread=True)
         if wet is not None:
             s_nodes = np.linspace(0.0, state.length, m)
             top = np.where((s_nodes > wet[0] - 2.0) & (s_nodes < wet[1] + 2.0), np.nan, top)
         width = top - bot
+        # a fast arm's contrast spread by its motion during the exposure: its edges lie wider apart
+        # (their midpoint is still its centre); the thickness is measured only where not spread
+        unspread = peak >= SPREAD_PEAK * state.level
         if not thickness_clean:
             clean = np.isfinite(width) & (np.maximum(np.abs(o_t), np.abs(o_b)) < 0.15 * state.level) \
-                & (np.abs(width - 2 * half) < 1.5)
+                & (np.abs(width - 2 * half) < 1.5) & unspread
             if clean.mean() > 0.15:
                 thickness = float(np.median(width[clean]))
                 half = 0.5 * thickness
                 thickness_clean = True
-        both = np.isfinite(top) & np.isfinite(bot) & (np.abs(width - 2 * half) < max(1.0, 0.35 * half * 2))
+        w_exp = spread_width(2 * half, state.level, peak)
+        both = np.isfinite(top) & np.isfinite(bot) & (np.abs(width - w_exp) < np.maximum(1.0, 0.35 * w_exp))
+        # the strip's level next to each end (lowered where the arm's motion spreads it), measured
+        # across it clear of the tip (whose normals cross the end)
+        spacing = state.length / max(m - 1, 1)
+        tip = max(1, int(np.ceil(2 * half / spacing)))
+        span = max(3, int(round(10.0 / spacing)))
+        end_levels = tuple(float(np.median(peak[sl][both[sl]])) if both[sl].any() else np.nan
+                           for sl in (slice(tip, tip + span), slice(m - tip - span, m - tip)))
         c_both = 0.5 * (top + bot)
-        c_top = top - half
-        c_bot = bot + half
+        # a lone edge implies the centre half the expected width inside it (spread: wider than h)
+        c_top = top - 0.5 * w_exp
+        c_bot = bot + 0.5 * w_exp
         # one side only: pick the edge whose implied centre is nearest the prediction
         use_top = np.isfinite(c_top) & (~np.isfinite(c_bot) | (np.abs(c_top) <= np.abs(c_bot)))
         single = np.where(use_top, c_top, c_bot)
@@ -789,8 +896,6 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
                 delta[hidden] = r
                 w[hidden] = np.where(np.isfinite(r), 0.3, 0.0)
         # the end nodes' normals cross the tip: not a clean profile
-        spacing = state.length / max(m - 1, 1)
-        tip = max(1, int(np.ceil(2 * half / spacing)))
         w[:tip] = 0.0
         w[-tip:] = 0.0
         delta = np.where(np.isfinite(delta), delta, 0.0)
@@ -829,7 +934,7 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             nodes[:, 1] = np.minimum(nodes[:, 1], floor[0] * nodes[:, 0] + floor[1])
         for _chase in range(3):
             # an end that moved by the whole search range is chased further
-            el, er = find_ends(feature, nodes, state.level, search)
+            el, er = find_ends(feature, nodes, state.level, search, end_levels=end_levels)
             el, er = float(np.clip(el, -search, search)), float(np.clip(er, -search, search))
             if wet is not None:
                 # an end hidden in the drop's silhouette has no end of its own to find (it is carried)
