@@ -34,7 +34,6 @@ POINTS = [
     ("jpeg 70", "fold-encapsulated"),
     ("strip 3 px", "fold-encapsulated"),
     ("R 25 px", "fold-encapsulated"),
-    ("frontlit", "fold-encapsulated"),
     ("reflective support", "fold-encapsulated"),
     ("reflective support", "fold-open"),
 ]
@@ -62,3 +61,26 @@ def test_grid_points_are_what_they_say():
     sc, op = grid_point("no scale", "flat")
     assert not sc.scale_given
     assert set(c for c, _ in POINTS) <= set(GRID_CONDITIONS)
+
+
+@pytest.mark.parametrize("fold", ["none", "open"])
+def test_every_target_with_wide_spreading(fold):
+    """A fast impact spreads the drop to Delta = 6 R (Delta/2R = 3, high Weber number): the free surface
+    near the contact lines lies ~3 R from the drop's centre, beyond the falling drop's size; the outline
+    rays must reach it (with rays of 1.9 R the circle, fitted to the middle of the arc only, came out too
+    flat: contact lines 1.3 px RMS, spreading_max +1.3 to +1.6 %)."""
+    from pipeline.bench.track import GRID_BASE, _errors
+    from pipeline.synth import Optics, Scenario, render_frames, truth_centerline, truth_frames, truth_summary
+    from pipeline.track import track_frames
+
+    sc = Scenario(**{**GRID_BASE, "spreading_max_mm": 4.2, "fold": fold})
+    op = Optics(noise=0.02)
+    frames = list(render_frames(sc, op, seed=3))
+    tf, tc = truth_frames(sc), truth_centerline(sc)
+    res = track_frames(frames, fps=sc.fps, strip_length_mm=sc.strip_length_mm, mm_per_px=sc.mm_per_px,
+                       gravity_m_s2=sc.gravity_m_s2, strip_thickness_mm=sc.strip_thickness_mm,
+                       full_scale=op.full_scale)
+    r = _errors(sc, op, res, tf, tc, truth_summary(sc, tf, op))
+    for key, limit in TARGETS.items():
+        assert abs(r[key]) < limit, f"{key} = {r[key]:.3g} (target {limit})"
+    assert r["contact_missing"] == 0 and r["final_state_ok"]

@@ -32,6 +32,7 @@ SCENARIOS = {
                                                         dict(bit_depth=12, defocus_px=1.2)),
     "open fold, shiny support": (dict(n_frames=60, fold="open", fold_start_s=0.5e-3, fold_duration_s=2.5e-3),
                                  dict(support="reflective")),
+    "flat, wide spreading (Delta = 6 R, high Weber number)": (dict(n_frames=60, spreading_max_mm=6.0), dict()),
     "encapsulating fold (strip wraps the drop)": (dict(fold="wrap", spreading_max_mm=6.0, spreading_relax=0.0),
                                                   dict()),
     "closing dry arms (strip passes in front of the drop)": (dict(fold="closing"), dict()),

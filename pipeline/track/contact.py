@@ -53,7 +53,8 @@ class ContactResult:
 
 
 def outline_rays(feature: np.ndarray, seed: tuple[float, float], radius: float, level: float,
-                 band: np.ndarray, n_rays: int = 128, step: float = 0.35, clearance: float = 1.5) -> np.ndarray:
+                 band: np.ndarray, n_rays: int = 128, step: float = 0.35, clearance: float = 1.5,
+                 reach: float | None = None) -> np.ndarray:
     """Sub-pixel points of the drop's free surface along rays from an inner point.
 
     Each ray is scanned from outside inwards (a bright refraction spot inside
@@ -68,11 +69,16 @@ def outline_rays(feature: np.ndarray, seed: tuple[float, float], radius: float, 
     seed : (x, y)
         A point inside the drop, px.
     radius : float
-        Drop size, px (the rays run from 0.3 to 1.9 radius + 3 px).
+        Drop size, px (the rays run from 0.3 radius to ``reach``).
     level : float
         Iso-level (half the drop's level).
     band : ndarray, shape (H, W), uint8
         Non-zero on the strip (dilated by a pixel or so).
+    reach : float, optional
+        Outer end of the rays, px from the seed (default, and at least,
+        1.9 radius + 3 px).  A drop spread along the strip reaches much
+        farther than its falling radius: the rays must reach the free
+        surface next to the contact lines (see :func:`measure_contacts`).
 
     Returns
     -------
@@ -80,7 +86,8 @@ def outline_rays(feature: np.ndarray, seed: tuple[float, float], radius: float, 
     """
     h, w = feature.shape
     ang = np.linspace(0, 2 * np.pi, n_rays, endpoint=False)
-    radii = np.arange(0.3 * radius, 1.9 * radius + 3, step)
+    r_out = 1.9 * radius + 3 if reach is None else max(float(reach), 1.9 * radius + 3)
+    radii = np.arange(0.3 * radius, r_out, step)
     px = seed[0] + np.cos(ang)[:, None] * radii[None, :]
     py = seed[1] + np.sin(ang)[:, None] * radii[None, :]
     prof = sample(feature, px, py, fill=0.0)
@@ -350,7 +357,23 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
     band = np.zeros((h, w), np.uint8)
     cv2.polylines(band, [np.rint(nodes * 16).astype(np.int32).reshape(-1, 1, 2)], False, 1,
                   thickness=max(1, int(round(2 * half + 2))), lineType=cv2.LINE_8, shift=4)
-    pts = outline_rays(feature, seed, radius, level, band)
+    reach = None
+    if prev is not None:
+        # the spread drop's free surface runs out to the contact lines, far beyond 1.9 R once the
+        # drop has spread (a lens 6 R wide): rays too short see only its middle, and the circle
+        # extrapolated from there to the face misses the contact lines by px (its radius a few
+        # per cent off).  The rays reach the predicted contact lines + the largest accepted move.
+        v = (0.0, 0.0) if velocity is None else velocity
+        s_all = arc_length(nodes)
+        _, q = tangents_normals(nodes)
+        face = nodes + half * q
+        far = 0.0
+        for k in range(2):
+            sk = float(np.clip(prev[k] + v[k], s_all[0], s_all[-1]))
+            fx, fy = np.interp(sk, s_all, face[:, 0]), np.interp(sk, s_all, face[:, 1])
+            far = max(far, float(np.hypot(fx - seed[0], fy - seed[1])))
+        reach = min(far + max(MIN_JUMP_PX, 0.25 * radius) + 2.0, float(np.hypot(h, w)))
+    pts = outline_rays(feature, seed, radius, level, band, reach=reach)
     circle = None
     centroid = None
     result = None
