@@ -34,6 +34,7 @@ POINTS = [
     ("jpeg 70", "fold-encapsulated"),
     ("strip 3 px", "fold-encapsulated"),
     ("R 25 px", "fold-encapsulated"),
+    ("frontlit", "fold-encapsulated"),
     ("reflective support", "fold-encapsulated"),
     ("reflective support", "fold-open"),
 ]

@@ -4,7 +4,9 @@ After impact, rays cast from a point inside the drop find its outline at
 sub-pixel precision (scanned from outside, so the bright refraction spot is
 harmless); rays that run into the strip band are dropped, leaving the free
 surface.  A circle is fitted to it (the quasi-static drop's interface is a
-circular arc, physics.md section 4) with outlier rejection; the contact lines
+circular arc, physics.md section 4) with outlier rejection; a concave one (a
+meniscus, the inner point outside it) is measured again by rays from its
+centre, which see it whole out to the contact lines; the contact lines
 are the intersections of that circle with the wet face (the centreline offset
 by h/2 along the normal) on either side of the wet zone, as arc lengths along
 the centreline, the ones nearest the previous frame's.  Where the circle fit
@@ -54,7 +56,7 @@ class ContactResult:
 
 def outline_rays(feature: np.ndarray, seed: tuple[float, float], radius: float, level: float,
                  band: np.ndarray, n_rays: int = 128, step: float = 0.35, clearance: float = 1.5,
-                 reach: float | None = None) -> np.ndarray:
+                 reach: float | None = None, from_outside: bool = False) -> np.ndarray:
     """Sub-pixel points of the drop's free surface along rays from an inner point.
 
     Each ray is scanned from outside inwards (a bright refraction spot inside
@@ -79,6 +81,11 @@ def outline_rays(feature: np.ndarray, seed: tuple[float, float], radius: float, 
         1.9 radius + 3 px).  A drop spread along the strip reaches much
         farther than its falling radius: the rays must reach the free
         surface next to the contact lines (see :func:`measure_contacts`).
+    from_outside : bool
+        ``seed`` lies outside the liquid, at the centre of a concave free
+        surface (a meniscus between two arms of a wrapping strip): the edge
+        on each ray is its outermost rise through ``level`` (air to liquid)
+        before the strip band.
 
     Returns
     -------
@@ -91,6 +98,10 @@ def outline_rays(feature: np.ndarray, seed: tuple[float, float], radius: float, 
     px = seed[0] + np.cos(ang)[:, None] * radii[None, :]
     py = seed[1] + np.sin(ang)[:, None] * radii[None, :]
     prof = sample(feature, px, py, fill=0.0)
+    if from_outside:
+        # the kernel finds falls through the level going outwards: a rise is a fall of the negated profile
+        prof = -prof
+        level = -level
     r = _rays_kernel(prof, px, py, band, float(level), radii, float(step), int(np.ceil(clearance / step)))
     ok = np.isfinite(r)
     a = ang[ok]
@@ -381,6 +392,21 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
     run_done = False
     if pts.shape[0] >= 12:
         cx, cy, cr, keep = fit_circle_robust(pts[:, 0], pts[:, 1], outlier_sigma)
+        # the next frame's seed comes from the points seen from this frame's seed (inside the liquid)
+        free = pts[keep]
+        if np.isfinite(cr) and cr < 20 * radius and np.hypot(seed[0] - cx, seed[1] - cy) > cr:
+            # a concave free surface (the meniscus between the upright arms of a wrapping strip):
+            # from the seed below it the rays see only the arc facing the seed (between its tangents,
+            # ~80 degrees), so the contact lines are an extrapolation of that arc by ~60 degrees on
+            # either side, and a 0.7 px edge bias on part of it (a highlight just under the surface)
+            # moves the crossings by 3 px.  Rays from the circle's centre meet the whole meniscus
+            # along its normals, out to the contact lines: the crossings become interpolations.
+            pts_c = outline_rays(feature, (cx, cy), cr, level, band, from_outside=True)
+            if pts_c.shape[0] >= 12:
+                c2 = fit_circle_robust(pts_c[:, 0], pts_c[:, 1], outlier_sigma)
+                if np.isfinite(c2[2]) and c2[2] < 20 * radius and np.hypot(seed[0] - c2[0], seed[1] - c2[1]) > c2[2]:
+                    pts = pts_c
+                    cx, cy, cr, keep = c2
         res = np.hypot(pts[keep, 0] - cx, pts[keep, 1] - cy) - cr
         rms = float(np.sqrt(np.mean(res ** 2)))
         if np.isfinite(cr) and cr < 20 * radius and rms < 0.5 + 0.02 * radius:
@@ -405,7 +431,6 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
                             method = "mixed"
                 result = ContactResult(pair[0], pair[1], circle, None, method, (agree[0], agree[1]))
         # centroid of the drop's outline: the free surface and the wet face
-        free = pts[keep]
         if result is not None:
             s_all = arc_length(nodes)
             _, q = tangents_normals(nodes)
