@@ -394,7 +394,10 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
         cx, cy, cr, keep = fit_circle_robust(pts[:, 0], pts[:, 1], outlier_sigma)
         # the next frame's seed comes from the points seen from this frame's seed (inside the liquid)
         free = pts[keep]
-        if np.isfinite(cr) and cr < 20 * radius and np.hypot(seed[0] - cx, seed[1] - cy) > cr:
+        # (concave: the seed outside the circle and the circle's centre in the air; a small convex cap
+        # on top of the drop can also leave the seed outside its circle, but its centre is in the liquid)
+        if np.isfinite(cr) and cr < 20 * radius and np.hypot(seed[0] - cx, seed[1] - cy) > cr and \
+                float(sample(feature, np.array([cx]), np.array([cy]), fill=1.0)[0]) < level:
             # a concave free surface (the meniscus between the upright arms of a wrapping strip):
             # from the seed below it the rays see only the arc facing the seed (between its tangents,
             # ~80 degrees), so the contact lines are an extrapolation of that arc by ~60 degrees on
