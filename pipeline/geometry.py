@@ -104,6 +104,18 @@ def encapsulation_of(wet: np.ndarray, center) -> float:
     return float(min(1.0, abs(angle_swept(wet, center)) / (2 * math.pi)))
 
 
+def shoelace(points: np.ndarray) -> float:
+    """Signed area of a closed polygon (counter-clockwise positive in (x, z)).
+
+    Parameters
+    ----------
+    points : ndarray, shape (n, 2)
+        Vertices; the polygon is closed from the last vertex to the first.
+    """
+    x, z = points[:, 0], points[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(z, -1)) - np.dot(np.roll(x, -1), z))
+
+
 def polygon_centroid(p: np.ndarray) -> np.ndarray:
     """Area centroid of a closed polygon (shoelace), shape (2,).
 

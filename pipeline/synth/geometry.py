@@ -13,19 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.geometry import shoelace  # noqa: F401  (re-exported: the cap's areas)
+
 TWO_PI = 2.0 * np.pi
-
-
-def shoelace(points: np.ndarray) -> float:
-    """Signed area of a closed polygon (counter-clockwise positive).
-
-    Parameters
-    ----------
-    points : ndarray, shape (n, 2)
-        Vertices (x, z); the polygon is closed from the last vertex to the first.
-    """
-    x, z = points[:, 0], points[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(z, -1)) - np.dot(np.roll(x, -1), z))
 
 
 def cap_ratio(phi: float | np.ndarray) -> float | np.ndarray:

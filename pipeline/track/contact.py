@@ -368,16 +368,16 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
     band = np.zeros((h, w), np.uint8)
     cv2.polylines(band, [np.rint(nodes * 16).astype(np.int32).reshape(-1, 1, 2)], False, 1,
                   thickness=max(1, int(round(2 * half + 2))), lineType=cv2.LINE_8, shift=4)
+    v = (0.0, 0.0) if velocity is None else velocity
+    s_all = arc_length(nodes)
+    _, q = tangents_normals(nodes)
+    face = nodes + half * q
     reach = None
     if prev is not None:
         # the spread drop's free surface runs out to the contact lines, far beyond 1.9 R once the
         # drop has spread (a lens 6 R wide): rays too short see only its middle, and the circle
         # extrapolated from there to the face misses the contact lines by px (its radius a few
         # per cent off).  The rays reach the predicted contact lines + the largest accepted move.
-        v = (0.0, 0.0) if velocity is None else velocity
-        s_all = arc_length(nodes)
-        _, q = tangents_normals(nodes)
-        face = nodes + half * q
         far = 0.0
         for k in range(2):
             sk = float(np.clip(prev[k] + v[k], s_all[0], s_all[-1]))
@@ -419,7 +419,6 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
                 method = "circle"
                 pair = list(cr_pair)
                 agree = [False, False]
-                v = (0.0, 0.0) if velocity is None else velocity
                 # the run is measured where the circle alone is not trusted: no prediction yet, a
                 # side held, or a crossing off its prediction by more than CROSSCHECK_PX
                 if prev is None or held or any(abs(pair[k] - prev[k] - v[k]) > CROSSCHECK_PX for k in range(2)):
@@ -435,11 +434,8 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
                 result = ContactResult(pair[0], pair[1], circle, None, method, (agree[0], agree[1]))
         # centroid of the drop's outline: the free surface and the wet face
         if result is not None:
-            s_all = arc_length(nodes)
-            _, q = tangents_normals(nodes)
             wet = (s_all >= result.s_left) & (s_all <= result.s_right)
-            face = nodes[wet] + half * q[wet]
-            free = np.vstack([free, face]) if face.size else free
+            free = np.vstack([free, face[wet]]) if wet.any() else free
         centroid = (float(free[:, 0].mean()), float(free[:, 1].mean()))
     if result is None:
         if not run_done:

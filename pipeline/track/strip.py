@@ -1025,7 +1025,7 @@ def _tips_on_axis(nodes: np.ndarray, paired: np.ndarray, tip: int, span: int,
     return out
 
 
-def _hidden_beyond(hidden: np.ndarray, s_nodes: np.ndarray, wet, meniscus: float = 4.0) -> int:
+def _hidden_beyond(hidden: np.ndarray, s_nodes: np.ndarray, wet, meniscus: float = MENISCUS_PX) -> int:
     """Hidden dry nodes farther than 2 px + ``meniscus`` beyond the wet zone (the ones carried)."""
     if wet is None:
         return 0
@@ -1052,7 +1052,7 @@ def hold_length(nodes: np.ndarray, length: float) -> np.ndarray:
 
 def carry_hidden_ends(nodes: np.ndarray, pred: np.ndarray, hidden: np.ndarray, clean: np.ndarray,
                       s_nodes: np.ndarray, wet: tuple[float, float], min_hidden: int = 2,
-                      anchor_span: int = 8, meniscus: float = 4.0) -> np.ndarray:
+                      anchor_span: int = 8, meniscus: float = MENISCUS_PX) -> np.ndarray:
     """Dry ends hidden inside the drop's silhouette, carried by continuity.
 
     A dry end (beyond the wet zone) with ``min_hidden`` or more nodes dark

@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline.errors import InputError, MeasurementError, ParameterError, PipelineError
-from pipeline.geometry import angle_swept, classify, encapsulation_of, polygon_centroid, wet_polyline
+from pipeline.geometry import angle_swept, classify, encapsulation_of, polygon_centroid, shoelace, wet_polyline
 from pipeline.outputs import atomic_output_dir, write_json
 from pipeline.progress import progress as progress_bar
 from pipeline.track.contact import ContactHold, contact_velocity, jump_limits, measure_contacts, project
@@ -802,9 +802,7 @@ def _liquid_centroid(wet: np.ndarray, circle: tuple | None,
     """
     def region(poly):
         c = polygon_centroid(poly)
-        x, y = poly[:, 0], poly[:, 1]
-        area = 0.5 * abs(float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)))
-        return (float(c[0]), float(c[1])), area
+        return (float(c[0]), float(c[1])), abs(shoelace(poly))
 
     if circle is None or not all(np.isfinite(circle)):
         if wet.shape[0] < 3:
