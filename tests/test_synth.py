@@ -298,6 +298,47 @@ def test_strip_profile_is_centred_on_the_truth_centreline(fold):
     assert np.all(np.abs(width - h_px) < 0.08)
 
 
+def test_strip_parts_overlapping_in_the_view_are_opaque():
+    """The closing fold's arm tips meet on the wet zone's axis, so the two arms overlap there in the
+    view.  The strip is painted as the union of its parts: the overlap is as dark as the strip (an
+    even-odd fill of the one strip polygon leaves it empty, the background showing between the tips)."""
+    sc = Scenario(fold="closing")
+    op = CLEAN.replace(support="none")
+    k = sc.n_frames - 1
+    img = Renderer(sc, op).ideal(k)
+    cl = truth_centerline(sc)
+    g = cl[cl.frame == k]
+    s, xz = g.s_mm.to_numpy(), g[["x_mm", "z_mm"]].to_numpy()
+    # 1.5 thicknesses in from each tip (clear of the end caps) the arms' centrelines are still
+    # closer than a thickness: the point half-way between them lies inside both arms
+    d = 1.5 * sc.strip_thickness_mm
+    a = np.array([np.interp(d, s, xz[:, k_]) for k_ in (0, 1)])
+    b = np.array([np.interp(s[-1] - d, s, xz[:, k_]) for k_ in (0, 1)])
+    assert np.hypot(*(a - b)) < 0.7 * sc.strip_thickness_mm
+    px, py = _to_px(sc, 0.5 * (a + b))
+    dark = darkness(map_coordinates(img, [[py], [px]], order=1)[0], op.background_level)
+    full = 1 - op.strip_level / op.background_level
+    assert dark == pytest.approx(full, abs=0.05 * full)
+
+
+def test_strip_union_of_parts_equals_the_single_polygon_without_overlap():
+    """Without overlap the union of the strip's two halves is the strip polygon's coverage exactly
+    (the halves overlap along the strip, so no seam shows where they meet)."""
+    from pipeline.synth.raster import polygon_patch
+
+    sc = Scenario(fold="open")
+    r = Renderer(sc, CLEAN)
+    _, strip = r.shapes(60 / sc.fps)
+    shape = (sc.height_px, sc.width_px)
+    (i0, i1, j0, j1), cov_parts = strip.patch(shape, (0.0, 0.0))
+    (a0, a1, b0, b1), cov_one = polygon_patch(strip.poly, shape)
+    full_a, full_b = np.zeros(shape), np.zeros(shape)
+    full_a[i0:i1, j0:j1] = cov_parts
+    full_b[a0:a1, b0:b1] = cov_one
+    assert cov_parts.max() == 1.0
+    assert np.max(np.abs(full_a - full_b)) < 1e-12
+
+
 def test_flat_strip_rests_on_the_support():
     sc = Scenario()
     r = Renderer(sc, CLEAN)

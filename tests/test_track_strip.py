@@ -8,7 +8,8 @@ from scipy.spatial import cKDTree
 
 from pipeline.track import artificial as art
 from pipeline.track.image import make_normalizer
-from pipeline.track.strip import StripState, arc_length, measure_rest, resample, update_strip
+from pipeline.track.strip import (StripState, arc_length, bridge_hidden, measure_rest, resample, self_touching,
+                                  update_strip)
 
 H, W = 256, 512
 
@@ -281,3 +282,73 @@ def test_spread_edges_of_a_smeared_strip(d, off):
     assert abs(mid.mean()) < 0.2 and np.all(np.abs(mid) < 0.5), mid
     assert np.all(np.abs((top - bot) - spread_width(h, level, peak)) < 1.5), (top - bot, peak)
     assert np.all(np.abs((top - bot) - (d - 0.25 * h)) < 1.5), top - bot
+
+
+def _arm(m=81, spacing=2.0, angle=0.3, radius=None):
+    """Nodes along a straight arm (or an arc of ``radius``), from (100, 200)."""
+    s = np.arange(m) * spacing
+    if radius is None:
+        th = np.full(m, angle)
+        x = 100 + s * np.cos(angle)
+        y = 200 - s * np.sin(angle)
+    else:
+        th = angle + s / radius
+        x = 100 + radius * (np.sin(th) - np.sin(angle))
+        y = 200 + radius * (np.cos(th) - np.cos(angle))
+    return np.column_stack([x, y])
+
+
+def test_bridge_puts_a_hidden_straight_stretch_back_on_the_arm():
+    """An unobserved stretch of a straight dry arm, left where a lagging prediction put it (3 px off),
+    is bridged onto the line through the observed parts (both tangents: the Hermite curve is the line);
+    with one side the wet zone (no tangent imposed there) the parabola tangent to the other arm is
+    the line too.  Observed nodes are not moved."""
+    truth = _arm()
+    nodes = truth.copy()
+    hid = np.zeros(len(nodes), bool)
+    hid[30:50] = True
+    nodes[hid] += np.array([np.sin(0.3), np.cos(0.3)]) * 3.0
+    observed = ~hid
+    for dry in (np.ones(len(nodes), bool), np.arange(len(nodes)) < 52):
+        out = bridge_hidden(nodes, observed, dry, span=6)
+        assert np.max(np.hypot(*(out - truth).T)) < 1e-6
+        assert np.array_equal(out[observed], nodes[observed])
+
+
+def test_bridge_follows_a_gently_curved_arm_and_leaves_short_or_open_runs():
+    """On an arc of radius 400 px (a dry arm bent by its inertia) the Hermite bridge over 32 px stays
+    within 0.12 px of it (the chord is 0.32 px off in the middle; the tangents, principal axes of 12 px
+    of arm, lag the arc's by 0.015 rad).  A run shorter than ``min_run`` dry nodes, or one
+    reaching the chain's end (no observed part beyond), is left to the interpolation."""
+    truth = _arm(radius=400.0)
+    nodes = truth.copy()
+    nodes[30:45] += 2.0
+    observed = np.ones(len(nodes), bool)
+    observed[30:45] = False
+    out = bridge_hidden(nodes, observed, np.ones(len(nodes), bool), span=6)
+    arc_px = np.hypot(out[30:45, 0] - (100 - 400 * np.sin(0.3)), out[30:45, 1] - (200 - 400 * np.cos(0.3)))
+    assert np.max(np.abs(arc_px - 400.0)) < 0.12
+    short = np.ones(len(nodes), bool)
+    short[30:33] = False
+    assert np.array_equal(bridge_hidden(nodes, short, np.ones(len(nodes), bool), span=6, min_run=4), nodes)
+    at_end = np.ones(len(nodes), bool)
+    at_end[70:] = False
+    assert np.array_equal(bridge_hidden(nodes, at_end, np.ones(len(nodes), bool), span=6), nodes)
+
+
+@pytest.mark.parametrize("gap, expect", [(5.0, True), (8.5, False)])
+def test_self_touching_marks_arms_lying_against_each_other(gap, expect):
+    """A hairpin with straight arms ``gap`` px apart (centreline to centreline, strip 4 px): the arms
+    touch within thickness + 2 px; the bend, where the chain is near itself only along its length,
+    does not count."""
+    r = 0.5 * gap
+    arm = np.arange(60.0, 0.0, -1.0)
+    upper = np.column_stack([arm, np.full(arm.size, 100 - r)])
+    th = np.linspace(np.pi / 2, 3 * np.pi / 2, 11)[1:-1]
+    cap = np.column_stack([r * np.cos(th), 100 - r * np.sin(th)])
+    lower = np.column_stack([arm[::-1], np.full(arm.size, 100 + r)])
+    nodes = resample(np.vstack([upper, [[0.0, 100 - r]], cap, [[0.0, 100 + r]], lower]), 81)
+    t = self_touching(nodes, 4.0)
+    far_from_bend = np.abs(nodes[:, 0]) > 12.0
+    assert np.all(t[far_from_bend] == expect)
+    assert not t[np.abs(nodes[:, 0]) < 1.0].any()

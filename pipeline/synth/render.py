@@ -27,13 +27,16 @@ _SEED_DUST = 0x5EED
 class _Shape:
     """One painted object at one instant: a disc or a polygon (px), and its level law."""
 
-    __slots__ = ("disc", "poly", "center", "r_eq")
+    __slots__ = ("disc", "poly", "center", "r_eq", "parts")
 
-    def __init__(self, disc=None, poly=None, center=None, r_eq=None):
+    def __init__(self, disc=None, poly=None, center=None, r_eq=None, parts=None):
         self.disc = disc          # (cx, cy, r) px or None
         self.poly = poly          # (n, 2) px or None
         self.center = center      # (2,) px: centre of the spot law
         self.r_eq = r_eq          # equivalent radius, px
+        # polygons painted as their union (a strip whose parts overlap in the view: the even-odd
+        # fill of one polygon would leave the overlap empty); None: ``poly`` alone
+        self.parts = parts
 
     def points(self) -> np.ndarray:
         if self.disc is not None:
@@ -48,7 +51,8 @@ class _Shape:
             return q
         disc = None if self.disc is None else (self.disc[0], 2 * y_mirror - self.disc[1], self.disc[2])
         return _Shape(disc=disc, poly=None if self.poly is None else m(self.poly)[::-1].copy(),
-                      center=None if self.center is None else m(self.center), r_eq=self.r_eq)
+                      center=None if self.center is None else m(self.center), r_eq=self.r_eq,
+                      parts=None if self.parts is None else [m(p)[::-1].copy() for p in self.parts])
 
     def patch(self, shape, offset):
         """((i0, i1, j0, j1), coverage) in window coordinates, or None."""
@@ -56,7 +60,21 @@ class _Shape:
         if self.disc is not None:
             cx, cy, r = self.disc
             return disc_patch(cx - oj, cy - oi, r, shape)
-        return polygon_patch(self.poly - np.array([oj, oi]), shape)
+        if self.parts is None:
+            return polygon_patch(self.poly - np.array([oj, oi]), shape)
+        o = np.array([oj, oi])
+        win = bbox(np.vstack(self.parts) - o, shape)
+        if win is None:
+            return None
+        i0, i1, j0, j1 = win
+        cov = np.zeros((i1 - i0, j1 - j0))
+        for p in self.parts:
+            r = polygon_patch(p - o, shape)
+            if r is not None:
+                (a0, a1, b0, b1), c = r
+                sub = cov[a0 - i0:a1 - i0, b0 - j0:b1 - j0]
+                np.maximum(sub, c, out=sub)
+        return win, cov
 
 
 class Renderer:
@@ -109,7 +127,13 @@ class Renderer:
         cl = sc.centerline_mm(t, self.s_render)
         half = 0.5 * sc.strip_thickness_mm
         top, bottom = offset_curve(cl, half), offset_curve(cl, -half)
-        strip = _Shape(poly=self.to_px(np.vstack([top, bottom[::-1]])))
+        # painted as the union of its two halves, overlapping by 3 px along it: a fold whose arm
+        # tips overlap in the view (closing arms) is opaque there, as the strip is
+        n = len(self.s_render)
+        k = max(1, int(np.ceil(3.0 / (self.k * (self.s_render[1] - self.s_render[0])))))
+        halves = [slice(0, n // 2 + k + 1), slice(n // 2 - k, n)]
+        strip = _Shape(poly=self.to_px(np.vstack([top, bottom[::-1]])),
+                       parts=[self.to_px(np.vstack([top[h], bottom[h][::-1]])) for h in halves])
         cap = sc.liquid(t, ds_mm=0.5 / self.k)
         if cap is None:
             c = self.to_px(sc.drop_center_mm(t))

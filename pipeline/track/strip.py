@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 from scipy.ndimage import gaussian_filter1d, median_filter
+from scipy.spatial import cKDTree
 
 from pipeline.track.image import sample
 
@@ -779,6 +780,9 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
     observed = 0.0
     hidden_dry = np.zeros(m, bool)
     seen_first = None
+    free_end = None
+    touching = None
+    touch_end = (False, False)
     for _ in range(iterations):
         _, q = tangents_normals(nodes)
         top, bot, peak, o_t, o_b = edges_along_normals(feature, nodes, q, half, state.level, search, floor=floor,
@@ -815,6 +819,21 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         single = np.where(use_top, c_top, c_bot)
         # a lone edge far from the prediction is more likely the drop's outline than the strip's
         single = np.where(np.abs(single) <= single_max, single, np.nan)
+        # where the strip touches itself (arm tips closing on each other) the dark beyond its lone
+        # edge is its other part, not the drop: that edge is the strip's own
+        if touching is None:
+            touching = self_touching(nodes, 2 * half)   # once a frame (its parts move little between rounds)
+        # each end seen next to its tip: both edges clean, or its own edge where it touches itself
+        seen = both | (touching & np.isfinite(single))
+        if free_end is None:
+            # an end seen over FREE_END_PX or more from its tip inward (decided in the first
+            # round): a dry arm standing out of the drop's silhouette, perhaps passing in front of
+            # it further in.  It is not carried (its tip part is observed; a hidden stretch inward
+            # of it is bridged, bridge_hidden), and lone edges inward of it with the drop's dark
+            # beyond are the silhouette's outline
+            runs = [int(np.argmin(np.append(r, False))) for r in (seen[tip:], seen[:m - tip][::-1])]
+            n_free = max(FREE_END_MIN_NODES, int(np.ceil(FREE_END_PX / spacing)))
+            free_end = (runs[0] >= n_free, runs[1] >= n_free)
         off_floor = np.ones(m, bool) if floor is None else \
             floor[0] * nodes[:, 0] + floor[1] - nodes[:, 1] > FLOOR_SNAP_PX
         # dark on both sides without a clean pair of edges: inside the drop's silhouette
@@ -828,7 +847,7 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             # outline.  Not on a dry end hidden inside the silhouette (2 or more nodes dark on both
             # sides): that end is carried by continuity (carry_hidden_ends)
             o_far = np.where(use_top, o_b, o_t)
-            in_cap = ~both & off_floor & (o_far > 0.7 * state.level)
+            in_cap = ~both & off_floor & (o_far > 0.7 * state.level) & ~touching
             for side in (0, 1):
                 if side == 0:
                     dry = s_nodes < wet[0] - 2.0 - MENISCUS_PX
@@ -836,7 +855,7 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
                 else:
                     dry = s_nodes > wet[1] + 2.0 + MENISCUS_PX
                     near = np.flatnonzero(~dry & (s_nodes > wet[1] + 2.0))[::-1]
-                if np.count_nonzero(dry & (dark_both | hidden_dry)) < 2:
+                if np.count_nonzero(dry & (dark_both | hidden_dry)) < 2 or free_end[side]:
                     cap = dry & in_cap
                     # next to the contact line the meniscus darkens the strip's side as well, so
                     # a dark side there is the cap only where it continues the cap's run from
@@ -908,6 +927,7 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
                               rest_length=state.rest_length)
         idx = np.arange(m)
         okn = w > 0
+        w0 = w.copy()   # before the fill: 1 both edges, 0.5 one edge, 0.3 a ridge inside the silhouette
         paired = w >= 1.0   # both edges clean (against the background on both sides)
         nfit = max(3, int(round(12.0 / spacing)))
         if not okn.all():
@@ -926,6 +946,10 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         if smooth > 0:
             delta = gaussian_filter1d(delta * w, smooth, mode="nearest") / gaussian_filter1d(w, smooth, mode="nearest")
         nodes = nodes + delta[:, None] * q
+        if wet is not None and not okn.all():
+            s_nodes = np.linspace(0.0, state.length, m)
+            dry = (s_nodes < wet[0] - 2.0 - MENISCUS_PX) | (s_nodes > wet[1] + 2.0 + MENISCUS_PX)
+            nodes = bridge_hidden(nodes, w0 >= 0.5, dry, nfit)
         # the tip nodes follow the prediction's shape (bent on a fast-turning arm): put them on
         # the strip's axis observed next to them, so that the end is searched along the strip
         if capped is not None and capped.any():
@@ -943,6 +967,23 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
                     el = 0.0
                 if np.count_nonzero(hidden_dry & (s_nodes > wet[1] + 2.0)) >= 2:
                     er = 0.0
+            # an end touching another part of the strip (closing arm tips) has no end of its own to
+            # find (the dark runs on into the other part): with the rest length known, that end
+            # takes up the length the rest of the chain leaves
+            # (against the background, its own edge seen there: inside the drop's silhouette a
+            # touching end is hidden like any other)
+            touch_seen = touching & np.isfinite(single)
+            touch_end = (bool(touching[:tip + 1].any() and touch_seen[:tip + span].any()),
+                         bool(touching[m - tip - 1:].any() and touch_seen[m - tip - span:].any()))
+            if state.rest_length is not None and any(touch_end):
+                short = state.rest_length - float(arc_length(nodes)[-1])
+                if touch_end[0] and touch_end[1]:
+                    el = er = 0.5 * short
+                elif touch_end[0]:
+                    el = short - er
+                else:
+                    er = short - el
+                el, er = float(np.clip(el, -search, search)), float(np.clip(er, -search, search))
             t, _ = tangents_normals(nodes)
             chain = np.vstack([nodes[0] - el * t[0], nodes[1:-1], nodes[-1] + er * t[-1]])
             nodes = resample(chain, m)
@@ -952,7 +993,8 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             nodes[:, 1] = np.minimum(nodes[:, 1], floor[0] * nodes[:, 0] + floor[1])
     if wet is not None and noise is not None and seen_first is not None:
         nodes = carry_hidden_ends(nodes, state.nodes if previous is None else previous, hidden_dry, seen_first & ~hidden_dry,
-                                  np.linspace(0.0, state.length, m), wet)
+                                  np.linspace(0.0, state.length, m), wet,
+                                  free=tuple(f or t for f, t in zip(free_end, touch_end)))
     length = float(arc_length(nodes)[-1])
     held = False
     ref = state.rest_length
@@ -964,6 +1006,119 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
     return StripState(nodes=nodes, thickness=thickness, level=state.level, length=length,
                       observed=observed, thickness_clean=thickness_clean, rest_length=ref, held=held,
                       hidden_nodes=_hidden_beyond(hidden_dry, np.linspace(0.0, state.length, m), wet))
+
+
+#: an end seen in a row from its tip inward over this length (px, and at least FREE_END_MIN_NODES
+#: nodes) is free: observed, not carried (shorter: a stub, or an arm just entering the silhouette,
+#: whose carried shape is the better estimate)
+FREE_END_PX = 30.0
+FREE_END_MIN_NODES = 8
+
+#: fewest unobserved dry nodes in a row bridged geometrically (:func:`bridge_hidden`)
+BRIDGE_MIN_NODES = 4
+
+
+def self_touching(nodes: np.ndarray, thickness: float, margin: float = 2.0) -> np.ndarray:
+    """Nodes with another part of the chain within ``thickness + margin`` px: where the strip
+    touches itself (parts closer than 3 thicknesses + 6 px along the chain do not count)."""
+    m = nodes.shape[0]
+    spacing = float(np.mean(np.hypot(*np.diff(nodes, axis=0).T)))
+    k = int(np.ceil((3 * thickness + 6.0) / max(spacing, 1e-9)))
+    pairs = cKDTree(nodes).query_pairs(thickness + margin, output_type="ndarray")
+    out = np.zeros(m, bool)
+    if pairs.size:
+        far = np.abs(pairs[:, 0] - pairs[:, 1]) > k
+        out[pairs[far, 0]] = True
+        out[pairs[far, 1]] = True
+    return out
+
+
+def bridge_hidden(nodes: np.ndarray, observed: np.ndarray, dry: np.ndarray, span: int,
+                  min_run: int = BRIDGE_MIN_NODES) -> np.ndarray:
+    """Unobserved stretches of a dry arm between two observed parts, bridged by a smooth curve.
+
+    A dry arm passing in front of the drop's silhouette (a strip narrower
+    than the drop, its arms closing over it) has no edge of its own there:
+    dark on dark, and its lone edges are the drop's outline.  The
+    displacement interpolated between the observed neighbours keeps such
+    nodes where their prediction put them, and the prediction (the last
+    motion, damped) lags behind an arm turning over the drop frame after
+    frame.  A dry arm carries no load but its own inertia and weight: it is
+    smooth and nearly straight.  Each run of unobserved nodes with
+    ``min_run`` or more dry ones among them, between observed nodes whose
+    ``span`` neighbours beyond are all observed (else the run is left to
+    the interpolation: a short stub's direction is not known), is replaced
+    by a curve through the two observed nodes next to it: the cubic Hermite
+    curve with the tangents of the dry arm beyond each (principal axis of
+    the ``span`` nodes; the magnitudes the chord's length), or, where one
+    side is the wet zone (curved: its tangent is not imposed), the parabola
+    tangent to the dry side's arm.  The nodes are put at equal arc length
+    along it (the chain is resampled evenly afterwards).
+
+    Parameters
+    ----------
+    nodes : ndarray, shape (M, 2), px
+    observed : ndarray of bool, shape (M,)
+        Nodes with an edge measured this round.
+    dry : ndarray of bool, shape (M,)
+        Nodes on a dry arm (clear of the wet zone and its meniscus).
+    span : int
+        Observed nodes used for each tangent.
+
+    Returns
+    -------
+    ndarray, shape (M, 2)
+    """
+    m = nodes.shape[0]
+    if np.count_nonzero(~observed & dry) < min_run:
+        return nodes
+    out = nodes.copy()
+    i = 0
+    while i < m:
+        if observed[i]:
+            i += 1
+            continue
+        j = i
+        while j + 1 < m and not observed[j + 1]:
+            j += 1
+        a, b = i - 1, j + 1
+        i = j + 1
+        if a < 0 or b >= m or np.count_nonzero(dry[a + 1:b]) < min_run:
+            continue
+        left = np.arange(max(0, a - span + 1), a + 1)
+        right = np.arange(b, min(m, b + span))
+        if left.size < span or right.size < span or not (observed[left].all() and observed[right].all()):
+            continue
+        chord = nodes[b] - nodes[a]
+        c = float(np.hypot(*chord))
+        if c < 1e-9:
+            continue
+        tangents = []
+        for sel in (left, right):
+            if not dry[sel].all():
+                tangents.append(None)
+                continue
+            p = nodes[sel]
+            _, _, vt = np.linalg.svd(p - p.mean(axis=0), full_matrices=False)
+            tangents.append(vt[0] * np.sign(np.dot(vt[0], chord) or 1.0))
+        u = np.linspace(0.0, 1.0, 8 * (b - a) + 1)[:, None]
+        if tangents[0] is not None and tangents[1] is not None:
+            h00, h10 = 2 * u ** 3 - 3 * u ** 2 + 1, u ** 3 - 2 * u ** 2 + u
+            h01, h11 = -2 * u ** 3 + 3 * u ** 2, u ** 3 - u ** 2
+            pts = h00 * nodes[a] + h10 * (c * tangents[0]) + h01 * nodes[b] + h11 * (c * tangents[1])
+        elif tangents[0] is not None or tangents[1] is not None:
+            if tangents[0] is not None:
+                ctrl = nodes[a] + tangents[0] * max(0.0, float(np.dot(chord, tangents[0]))) * 0.5
+            else:
+                ctrl = nodes[b] - tangents[1] * max(0.0, float(np.dot(chord, tangents[1]))) * 0.5
+            pts = (1 - u) ** 2 * nodes[a] + 2 * u * (1 - u) * ctrl + u ** 2 * nodes[b]
+        else:
+            continue
+        sl = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+        w = np.linspace(0.0, sl[-1], b - a + 1)[1:-1]
+        out[a + 1:b, 0] = np.interp(w, sl, pts[:, 0])
+        out[a + 1:b, 1] = np.interp(w, sl, pts[:, 1])
+    return out
 
 
 def _tips_on_axis(nodes: np.ndarray, paired: np.ndarray, tip: int, span: int,
@@ -1052,7 +1207,8 @@ def hold_length(nodes: np.ndarray, length: float) -> np.ndarray:
 
 def carry_hidden_ends(nodes: np.ndarray, pred: np.ndarray, hidden: np.ndarray, clean: np.ndarray,
                       s_nodes: np.ndarray, wet: tuple[float, float], min_hidden: int = 2,
-                      anchor_span: int = 8, meniscus: float = MENISCUS_PX) -> np.ndarray:
+                      anchor_span: int = 8, meniscus: float = MENISCUS_PX,
+                      free: tuple[bool, bool] | None = None) -> np.ndarray:
     """Dry ends hidden inside the drop's silhouette, carried by continuity.
 
     A dry end (beyond the wet zone) with ``min_hidden`` or more nodes dark
@@ -1088,6 +1244,9 @@ def carry_hidden_ends(nodes: np.ndarray, pred: np.ndarray, hidden: np.ndarray, c
         Nodes inward of the anchor used for its tangent.
     meniscus : float
         Hidden nodes within this distance (px) of the wet zone do not count.
+    free : (bool, bool), optional
+        Ends seen against the background from their tip inward (see
+        :func:`update_strip`): not carried.
 
     Returns
     -------
@@ -1106,6 +1265,8 @@ def carry_hidden_ends(nodes: np.ndarray, pred: np.ndarray, hidden: np.ndarray, c
         # right at the contact line the meniscus darkens the strip's side: not the end hidden
         far = (s_nodes[dry] < wet[0] - 2.0 - meniscus) if side == 0 else (s_nodes[dry] > wet[1] + 2.0 + meniscus)
         hid = hid[far[hid]]
+        if free is not None and free[side]:
+            continue   # the end itself is seen from its tip inward: not carried
         if hid.size < min_hidden:
             continue
         step = 1 if side == 0 else -1
