@@ -130,9 +130,10 @@ def test_closing_arms_in_front_of_the_drop_are_followed():
     """The strip narrower than the drop, its dry arms closing over it (bench row "closing dry arms"):
     over the drop's silhouette the arms are dark on dark, and at the end their tips meet above it.
     The arms' tips stay observed against the background and the hidden stretch between them and the
-    wet zone is bridged (a dry arm is nearly straight), so every frame's centreline stays within
-    1.5 px RMS of the truth and the contact lines within 1.5 px RMS.  (Carried rigidly with the wet
-    zone as a hidden end, the arms were lost: 41 px worst frame, contact lines 6.3 px RMS.)"""
+    wet zone is bridged (a dry arm is nearly straight), and the free-surface rays pass the arms lying
+    in front of the drop to its outline beyond: every frame's centreline stays within 1 px RMS of the
+    truth (0.76 px measured) and the contact lines within 0.6 px RMS (0.30 px).  (Carried rigidly with
+    the wet zone as a hidden end, the arms were lost: 41 px worst frame, contact lines 6.3 px RMS.)"""
     from pipeline.bench.track import _errors
 
     sc, op = Scenario(fold="closing"), Optics()
@@ -141,8 +142,8 @@ def test_closing_arms_in_front_of_the_drop_are_followed():
                        strip_thickness_mm=sc.strip_thickness_mm, full_scale=op.full_scale)
     tf = truth_frames(sc)
     e = _errors(sc, op, res, tf, truth_centerline(sc), truth_summary(sc, tf, op))
-    assert e["centerline_worst_rms_px"] < 1.5, e
-    assert e["contact_rms_px"] < 1.5 and e["contact_missing"] == 0, e
+    assert e["centerline_worst_rms_px"] < 1.0, e
+    assert e["contact_rms_px"] < 0.6 and e["contact_missing"] == 0, e
     assert abs(e["length_err_pct"]) < 1.0 and e["final_state_ok"], e
 
 

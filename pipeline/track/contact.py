@@ -24,7 +24,7 @@ from scipy.spatial import cKDTree
 
 from pipeline.track.drop import fit_circle_robust
 from pipeline.track.image import sample
-from pipeline.track.strip import arc_length, tangents_normals
+from pipeline.track.strip import MENISCUS_PX, arc_length, tangents_normals
 
 
 @dataclass
@@ -44,6 +44,14 @@ class ContactResult:
     agree : (bool, bool)
         Per side: the circle's crossing and the run's end both found and
         within ``CROSSCHECK_PX`` of each other (two independent measurements).
+    seed : tuple (x, y) or None
+        The point the next frame's rays start from: the circle's centre where
+        it lies inside the liquid, on the wet side of the strip (a point deep
+        inside, from which the rays see the whole free surface), else the
+        outline's centroid.  (The centroid of few free-surface points and the
+        wet face lies near the face: from there most rays run into the
+        strip, the next frame sees fewer points still, and the seed sinks
+        further.)
     """
 
     s_left: float
@@ -52,6 +60,7 @@ class ContactResult:
     centroid: tuple | None
     method: str
     agree: tuple = (False, False)
+    seed: tuple | None = None
 
 
 def outline_rays(feature: np.ndarray, seed: tuple[float, float], radius: float, level: float,
@@ -62,8 +71,9 @@ def outline_rays(feature: np.ndarray, seed: tuple[float, float], radius: float, 
     Each ray is scanned from outside inwards (a bright refraction spot inside
     the drop is harmless): its edge is the outermost crossing of ``level``
     before the ray meets the strip band, at least ``clearance`` px before it.
-    Rays with no such crossing (they run through the wet zone into the strip)
-    are dropped.
+    Rays that are still dark there (they run through the wet zone into the
+    strip, or meet a strip arm lying in front of the drop's silhouette) are
+    dropped: their outermost fall further in is the refraction spot's rim.
 
     Parameters
     ----------
@@ -135,6 +145,11 @@ def _rays_kernel(prof, px, py, band, level, radii, step, clear_i):
             continue
         # transitions j -> j + 1 from at/above the level to below it, j < jb - clear_i, outermost first
         jmax = min(jb - clear_i - 1, k - 2)
+        if jmax < 0 or prof[i, jmax + 1] >= level:
+            # dark where the ray meets the strip (or ends): it never leaves the liquid into the air
+            # before the strip (a strip in front of the drop, the wet zone); a fall further in is
+            # the bright refraction spot's rim, not the outline
+            continue
         for j in range(jmax, -1, -1):
             if prof[i, j] >= level and prof[i, j + 1] < level:
                 p0, p1 = prof[i, j], prof[i, j + 1]
@@ -365,13 +380,26 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
     """
     h, w = feature.shape
     level = 0.5 * rim_level
-    band = np.zeros((h, w), np.uint8)
-    cv2.polylines(band, [np.rint(nodes * 16).astype(np.int32).reshape(-1, 1, 2)], False, 1,
-                  thickness=max(1, int(round(2 * half + 2))), lineType=cv2.LINE_8, shift=4)
     v = (0.0, 0.0) if velocity is None else velocity
     s_all = arc_length(nodes)
     _, q = tangents_normals(nodes)
     face = nodes + half * q
+    # the strip band stops the rays; not where a dry arm lies in front of the drop's silhouette
+    # (dark on both sides): a ray passes it to the outline beyond, which it would otherwise not reach
+    inc = np.ones(nodes.shape[0], bool)
+    if prev is not None:
+        dry = (s_all < prev[0] - 2.0 - MENISCUS_PX) | (s_all > prev[1] + 2.0 + MENISCUS_PX)
+        if dry.any():
+            off = half + 2.5
+            d = dry.nonzero()[0]
+            up = sample(feature, nodes[d, 0] + off * q[d, 0], nodes[d, 1] + off * q[d, 1], fill=0.0)
+            dn = sample(feature, nodes[d, 0] - off * q[d, 0], nodes[d, 1] - off * q[d, 1], fill=0.0)
+            inc[d[(up > level) & (dn > level)]] = False
+    band = np.zeros((h, w), np.uint8)
+    runs = np.flatnonzero(np.diff(np.concatenate([[0], inc.astype(np.int8), [0]])))
+    band_pts = [np.rint(nodes[a:b] * 16).astype(np.int32).reshape(-1, 1, 2) for a, b in zip(runs[::2], runs[1::2])]
+    cv2.polylines(band, band_pts, False, 1, thickness=max(1, int(round(2 * half + 2))), lineType=cv2.LINE_8,
+                  shift=4)
     reach = None
     if prev is not None:
         # the spread drop's free surface runs out to the contact lines, far beyond 1.9 R once the
@@ -444,6 +472,13 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
             return None
         result = ContactResult(run[0], run[1], circle, None, "run")
     result.centroid = centroid
+    result.seed = centroid
+    if circle is not None and result.method != "run":
+        cx, cy = circle[0], circle[1]
+        if float(sample(feature, np.array([cx]), np.array([cy]), fill=0.0)[0]) > level:
+            k = int(np.argmin(np.hypot(nodes[:, 0] - cx, nodes[:, 1] - cy)))
+            if float(np.dot([cx - nodes[k, 0], cy - nodes[k, 1]], q[k])) > half + 2.0:
+                result.seed = (float(cx), float(cy))
     return result
 
 

@@ -963,9 +963,9 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             if wet is not None:
                 # an end hidden in the drop's silhouette has no end of its own to find (it is carried)
                 s_nodes = np.linspace(0.0, state.length, m)
-                if np.count_nonzero(hidden_dry & (s_nodes < wet[0] - 2.0)) >= 2:
+                if np.count_nonzero(hidden_dry & (s_nodes < wet[0] - 2.0)) >= 2 and not free_end[0]:
                     el = 0.0
-                if np.count_nonzero(hidden_dry & (s_nodes > wet[1] + 2.0)) >= 2:
+                if np.count_nonzero(hidden_dry & (s_nodes > wet[1] + 2.0)) >= 2 and not free_end[1]:
                     er = 0.0
             # an end touching another part of the strip (closing arm tips) has no end of its own to
             # find (the dark runs on into the other part): with the rest length known, that end

@@ -514,8 +514,8 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
             cont[i] = cr
             s_mid = 0.5 * (cr.s_left + cr.s_right)
             prev2_contacts, prev_contacts = prev_contacts, (cr.s_left, cr.s_right)
-            if cr.centroid is not None:
-                seed = cr.centroid
+            if cr.seed is not None:
+                seed = cr.seed
     finally:
         if bar is not None:
             bar.close()
