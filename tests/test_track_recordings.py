@@ -114,10 +114,9 @@ def test_final_state_by_the_shared_rule(fold):
     e_true = float(np.median(_encapsulation_truth(sc)))
     s = res.summary
     assert s["final_state"] == classify(e_true) == "open"
-    if fold != "closing":
-        # (for the closing fold the arms in front of the drop's silhouette spoil the tracked centreline and
-        # the free-surface circle there, docs/track.md limits: only the state is checked)
-        assert abs(s["encapsulation"] - e_true) < 0.03, (s["encapsulation"], e_true)
+    # (the closing fold included: its arms in front of the drop's silhouette once spoilt the tracked wet
+    # zone and the free-surface circle, 0.66 against 0.28)
+    assert abs(s["encapsulation"] - e_true) < 0.03, (s["encapsulation"], e_true)
     assert len(s["origin_px"]) == 2
     if fold == "closing":
         truth = truth_summary(sc, truth_frames(sc), op)
