@@ -114,6 +114,11 @@ def test_final_state_by_the_shared_rule(fold):
     e_true = float(np.median(_encapsulation_truth(sc)))
     s = res.summary
     assert s["final_state"] == classify(e_true) == "open"
+    if fold != "closing":
+        # the strip is seen in every frame but for a few points next to the contact lines on the fold
+        # (the meniscus there shades the strip's one edge left outside the wet zone), no warning
+        assert s["strip_inferred_max"] < 0.05 and res.centerline["observed"].mean() > 0.98
+        assert not any("not seen" in w for w in s["warnings"])
     # (the closing fold included: its arms in front of the drop's silhouette once spoilt the tracked wet
     # zone and the free-surface circle, 0.66 against 0.28)
     assert abs(s["encapsulation"] - e_true) < 0.03, (s["encapsulation"], e_true)
@@ -144,6 +149,14 @@ def test_closing_arms_in_front_of_the_drop_are_followed():
     assert e["centerline_worst_rms_px"] < 1.0, e
     assert e["contact_rms_px"] < 0.6 and e["contact_missing"] == 0, e
     assert abs(e["length_err_pct"]) < 1.0 and e["final_state_ok"], e
+    # the arms' stretches over the drop are inferred, not seen: flagged per point and in a warning
+    cl = res.centerline
+    assert set(cl["observed"].unique()) <= {0, 1}
+    last = cl[cl.frame == cl.frame.max()]
+    assert 0.15 < 1.0 - last["observed"].mean() < 0.6
+    first = cl[cl.frame == cl.frame.min()]
+    assert first["observed"].all()
+    assert any("not seen over more than 15 %" in w for w in res.summary["warnings"])
 
 
 @pytest.mark.parametrize("rid", ["r16_fast", "r16_mid"])

@@ -59,6 +59,10 @@ class StripState:
     #: dry nodes of the last update dark on both sides without a clean two-edge observation, off
     #: the support and clear of the contact lines' meniscus (inside the drop's silhouette)
     hidden_nodes: int = 0
+    #: per node: its position comes from this frame's image (an edge, the ridge inside the
+    #: silhouette, the support it lies on); False where inferred: interpolated across unobserved
+    #: nodes, bridged (:func:`bridge_hidden`) or carried (:func:`carry_hidden_ends`).  None: all.
+    measured: np.ndarray | None = None
 
     def frame(self) -> tuple[np.ndarray, np.ndarray]:
         """Unit tangents and normals of the nodes, each shape (M, 2).
@@ -928,6 +932,9 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         idx = np.arange(m)
         okn = w > 0
         w0 = w.copy()   # before the fill: 1 both edges, 0.5 one edge, 0.3 a ridge inside the silhouette
+        measured = w0 > 0
+        measured[:tip] = measured[tip]        # the tips: placed by the end search along the strip
+        measured[-tip:] = measured[-tip - 1]
         paired = w >= 1.0   # both edges clean (against the background on both sides)
         nfit = max(3, int(round(12.0 / spacing)))
         if not okn.all():
@@ -949,7 +956,9 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         if wet is not None and not okn.all():
             s_nodes = np.linspace(0.0, state.length, m)
             dry = (s_nodes < wet[0] - 2.0 - MENISCUS_PX) | (s_nodes > wet[1] + 2.0 + MENISCUS_PX)
-            nodes = bridge_hidden(nodes, w0 >= 0.5, dry, nfit)
+            bridged = bridge_hidden(nodes, w0 >= 0.5, dry, nfit)
+            measured &= ~np.any(bridged != nodes, axis=1)
+            nodes = bridged
         # the tip nodes follow the prediction's shape (bent on a fast-turning arm): put them on
         # the strip's axis observed next to them, so that the end is searched along the strip
         if capped is not None and capped.any():
@@ -992,9 +1001,11 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         if floor is not None:
             nodes[:, 1] = np.minimum(nodes[:, 1], floor[0] * nodes[:, 0] + floor[1])
     if wet is not None and noise is not None and seen_first is not None:
-        nodes = carry_hidden_ends(nodes, state.nodes if previous is None else previous, hidden_dry, seen_first & ~hidden_dry,
-                                  np.linspace(0.0, state.length, m), wet,
-                                  free=tuple(f or t for f, t in zip(free_end, touch_end)))
+        carried = carry_hidden_ends(nodes, state.nodes if previous is None else previous, hidden_dry,
+                                    seen_first & ~hidden_dry, np.linspace(0.0, state.length, m), wet,
+                                    free=tuple(f or t for f, t in zip(free_end, touch_end)))
+        measured &= ~np.any(carried != nodes, axis=1)
+        nodes = carried
     length = float(arc_length(nodes)[-1])
     held = False
     ref = state.rest_length
@@ -1005,7 +1016,8 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         held = True
     return StripState(nodes=nodes, thickness=thickness, level=state.level, length=length,
                       observed=observed, thickness_clean=thickness_clean, rest_length=ref, held=held,
-                      hidden_nodes=_hidden_beyond(hidden_dry, np.linspace(0.0, state.length, m), wet))
+                      hidden_nodes=_hidden_beyond(hidden_dry, np.linspace(0.0, state.length, m), wet),
+                      measured=measured)
 
 
 #: an end seen in a row from its tip inward over this length (px, and at least FREE_END_MIN_NODES

@@ -70,6 +70,13 @@ class _Meta:
     warnings: list = field(default_factory=list)
 
 
+#: frames whose centreline is inferred (not seen: carried, bridged, interpolated) over more than
+#: INFERRED_WARN of its length are reported in a warning when there are more than INFERRED_WARN_FRAMES
+#: of them (a strip lifting off a shiny support is not seen for a frame or two)
+INFERRED_WARN = 0.15
+INFERRED_WARN_FRAMES = 3
+
+
 def _meta_values(meta: Any) -> _Meta:
     def get(key, default=None):
         if meta is None:
@@ -392,6 +399,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
     strip_nodes: list[np.ndarray | None] = [None] * n
     strip_len = np.full(n, np.nan)
     strip_obs = np.full(n, np.nan)
+    strip_meas: list[np.ndarray | None] = [None] * n
     rim = None
     prev_nodes = None
     falling_t: list[int] = []
@@ -423,12 +431,14 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
             # --- strip (predicted with the last motion)
             new = _track_strip(F, state, prev_nodes if contact_started else None, s, prev_contacts,
                                (a_line, b_line + 0.05), noise)
-            if new.observed < 0.3:
+            lost = new.observed < 0.3
+            if lost:
                 lost_strip.append(i)
                 new = state  # keep the last good centreline
             prev_nodes = state.nodes
             state = new
             strip_nodes[i] = state.nodes.copy()
+            strip_meas[i] = np.zeros(len(state.nodes), bool) if lost else state.measured
             strip_len[i] = state.length
             strip_obs[i] = state.observed
             # --- drop
@@ -616,8 +626,10 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
         u = u / u[-1]
         xx = np.interp(s_out, u, nodes[:, 0])
         yy = np.interp(s_out, u, nodes[:, 1])
+        meas = strip_meas[i]
+        obs = np.ones(n_out, np.int8) if meas is None else (np.interp(s_out, u, meas.astype(float)) >= 0.5).astype(np.int8)
         parts.append(pd.DataFrame({"frame": i, "s_mm": s_out * L_mm, "x_mm": (xx - x00) * mm_per_px,
-                                   "z_mm": -(yy - y00) * mm_per_px}))
+                                   "z_mm": -(yy - y00) * mm_per_px, "observed": obs}))
     centerline_df = pd.concat(parts, ignore_index=True)
 
     # stretch
@@ -637,6 +649,15 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
         strip_nodes[i][:, 1].min() < 1.5 or strip_nodes[i][:, 1].max() > H - 2.5)]
     if ends_out:
         warnings.append(f"a strip end is out of view in {len(ends_out)} frame(s) (first: {ends_out[0]})")
+    inferred = np.array([np.nan if m_ is None else 1.0 - float(np.mean(m_)) for m_ in strip_meas])
+    inf_max = float(np.nanmax(inferred)) if np.isfinite(inferred).any() else 0.0
+    many = np.flatnonzero(inferred > INFERRED_WARN)
+    if many.size > INFERRED_WARN_FRAMES:
+        warnings.append(f"the strip is not seen over more than {100 * INFERRED_WARN:.0f} % of its length in "
+                        f"{many.size} frames (first: {many[0]}; up to {100 * inf_max:.0f} % in frame "
+                        f"{int(np.nanargmax(inferred))}): there it is inferred from its neighbours and from "
+                        f"earlier frames (hidden in the drop's silhouette, or on a support as dark as it); "
+                        f"observed = 0 in centerline.csv")
 
     # final state
     final_state, enc, angle = _final_state(cont, strip_nodes, s.final_frames, R_px)
@@ -668,6 +689,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
         "strip_thickness_given_px": (strip_thickness_mm / mm_per_px) if strip_thickness_mm else None,
         "strip_stretch_median": stretch_med,
         "strip_stretch_max": stretch_max,
+        "strip_inferred_max": inf_max,
         "encapsulation_angle_deg": angle,
         "polarity": "bright-on-dark" if norm.invert else "dark-on-bright",
     }
