@@ -390,11 +390,10 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
     if prev is not None:
         dry = (s_all < prev[0] - 2.0 - MENISCUS_PX) | (s_all > prev[1] + 2.0 + MENISCUS_PX)
         if dry.any():
-            off = half + 2.5
+            off = np.array([[half + 2.5], [-(half + 2.5)]])
             d = dry.nonzero()[0]
-            up = sample(feature, nodes[d, 0] + off * q[d, 0], nodes[d, 1] + off * q[d, 1], fill=0.0)
-            dn = sample(feature, nodes[d, 0] - off * q[d, 0], nodes[d, 1] - off * q[d, 1], fill=0.0)
-            inc[d[(up > level) & (dn > level)]] = False
+            both = sample(feature, nodes[d, 0] + off * q[d, 0], nodes[d, 1] + off * q[d, 1], fill=0.0)
+            inc[d[(both > level).all(axis=0)]] = False
     band = np.zeros((h, w), np.uint8)
     runs = np.flatnonzero(np.diff(np.concatenate([[0], inc.astype(np.int8), [0]])))
     band_pts = [np.rint(nodes[a:b] * 16).astype(np.int32).reshape(-1, 1, 2) for a, b in zip(runs[::2], runs[1::2])]

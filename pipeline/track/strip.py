@@ -1034,8 +1034,15 @@ def self_touching(nodes: np.ndarray, thickness: float, margin: float = 2.0) -> n
     """Nodes with another part of the chain within ``thickness + margin`` px: where the strip
     touches itself (parts closer than 3 thicknesses + 6 px along the chain do not count)."""
     m = nodes.shape[0]
-    spacing = float(np.mean(np.hypot(*np.diff(nodes, axis=0).T)))
+    d = np.diff(nodes, axis=0)
+    spacing = float(np.mean(np.hypot(d[:, 0], d[:, 1])))
     k = int(np.ceil((3 * thickness + 6.0) / max(spacing, 1e-9)))
+    # a chain whose tangent turns by less than pi in all keeps every stretch of it longer than
+    # k nodes at least cos(range/2) x its length apart: no contact possible (flat strips, open folds)
+    ang = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
+    spread = float(ang.max() - ang.min())
+    if spread < np.pi and np.cos(0.5 * spread) * k * spacing > thickness + margin:
+        return np.zeros(m, bool)
     pairs = cKDTree(nodes).query_pairs(thickness + margin, output_type="ndarray")
     out = np.zeros(m, bool)
     if pairs.size:

@@ -624,13 +624,13 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
             continue
         u = arc_length(nodes)
         u = u / u[-1]
-        xx = np.interp(s_out, u, nodes[:, 0])
-        yy = np.interp(s_out, u, nodes[:, 1])
         meas = strip_meas[i]
-        obs = np.ones(n_out, np.int8) if meas is None else (np.interp(s_out, u, meas.astype(float)) >= 0.5).astype(np.int8)
-        parts.append(pd.DataFrame({"frame": i, "s_mm": s_out * L_mm, "x_mm": (xx - x00) * mm_per_px,
-                                   "z_mm": -(yy - y00) * mm_per_px, "observed": obs}))
-    centerline_df = pd.concat(parts, ignore_index=True)
+        obs = np.ones(n_out) if meas is None else (np.interp(s_out, u, meas.astype(float)) >= 0.5)
+        parts.append(np.column_stack([np.full(n_out, i), s_out * L_mm, (np.interp(s_out, u, nodes[:, 0]) - x00) * mm_per_px,
+                                      -(np.interp(s_out, u, nodes[:, 1]) - y00) * mm_per_px, obs]))
+    table = np.vstack(parts)
+    centerline_df = pd.DataFrame({"frame": table[:, 0].astype(int), "s_mm": table[:, 1], "x_mm": table[:, 2],
+                                  "z_mm": table[:, 3], "observed": table[:, 4].astype(np.int8)})
 
     # stretch
     stretch = strip_len * mm_per_px / L_mm - 1.0
