@@ -617,20 +617,23 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
     # centreline table (length held to L)
     n_out = m_nodes if s.output_spacing_mm is None else max(2, int(round(L_mm / s.output_spacing_mm)) + 1)
     s_out = np.linspace(0.0, 1.0, n_out)
-    parts = []
-    for i in range(n):
+    tracked = [i for i in range(n) if strip_nodes[i] is not None]
+    rows = len(tracked) * n_out
+    col_f, col_s = np.empty(rows, np.int32), np.empty(rows)
+    col_x, col_z, col_o = np.empty(rows), np.empty(rows), np.empty(rows, np.int8)
+    for j, i in enumerate(tracked):
         nodes = strip_nodes[i]
-        if nodes is None:
-            continue
         u = arc_length(nodes)
         u = u / u[-1]
+        sl = slice(j * n_out, (j + 1) * n_out)
+        col_f[sl] = i
+        col_s[sl] = s_out * L_mm
+        col_x[sl] = (np.interp(s_out, u, nodes[:, 0]) - x00) * mm_per_px
+        col_z[sl] = -(np.interp(s_out, u, nodes[:, 1]) - y00) * mm_per_px
         meas = strip_meas[i]
-        obs = np.ones(n_out) if meas is None else (np.interp(s_out, u, meas.astype(float)) >= 0.5)
-        parts.append(np.column_stack([np.full(n_out, i), s_out * L_mm, (np.interp(s_out, u, nodes[:, 0]) - x00) * mm_per_px,
-                                      -(np.interp(s_out, u, nodes[:, 1]) - y00) * mm_per_px, obs]))
-    table = np.vstack(parts)
-    centerline_df = pd.DataFrame({"frame": table[:, 0].astype(int), "s_mm": table[:, 1], "x_mm": table[:, 2],
-                                  "z_mm": table[:, 3], "observed": table[:, 4].astype(np.int8)})
+        col_o[sl] = 1 if meas is None else np.interp(s_out, u, meas.astype(float)) >= 0.5
+    centerline_df = pd.DataFrame({"frame": col_f, "s_mm": col_s, "x_mm": col_x, "z_mm": col_z, "observed": col_o},
+                                 copy=False)
 
     # stretch
     stretch = strip_len * mm_per_px / L_mm - 1.0
