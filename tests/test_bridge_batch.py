@@ -7,7 +7,7 @@ import math
 import pytest
 
 from pipeline.bridge.batch import group_radii
-from pipeline.bridge.cache import cache_key, hash_file
+from pipeline.bridge.cache import cache_key, code_digest, hash_file, source_digest
 from pipeline.bridge.executors import DaskExecutor, LocalExecutor, SerialExecutor
 from pipeline.bridge.manifest import read_manifest
 from pipeline.errors import InputError
@@ -44,6 +44,27 @@ def test_cache_key_is_canonical():
     b = cache_key(settings={"segments": 40.0}, meta={"mm_per_px": 0.02, "fps": 1000.0})
     assert a == b
     assert a != cache_key(meta={"fps": 1000, "mm_per_px": 0.021}, settings={"segments": 40})
+
+
+def test_source_digest_follows_the_code_not_its_place(tmp_path):
+    """The code digest in the cache keys changes with any source file's content or name, and not with
+    where the package lies (a moved checkout keeps its cache)."""
+    import shutil
+
+    pkg = tmp_path / "a" / "track"
+    pkg.mkdir(parents=True)
+    (pkg / "x.py").write_text("A = 1\n")
+    (pkg / "sub").mkdir()
+    (pkg / "sub" / "y.py").write_text("B = 2\n")
+    d0 = source_digest(pkg)
+    shutil.copytree(pkg, tmp_path / "b" / "track")
+    assert source_digest(tmp_path / "b" / "track") == d0
+    (pkg / "sub" / "y.py").write_text("B = 3\n")
+    assert source_digest(pkg) != d0
+    (pkg / "sub" / "y.py").write_text("B = 2\n")
+    (pkg / "sub" / "y.py").rename(pkg / "sub" / "z.py")
+    assert source_digest(pkg) != d0
+    assert code_digest("track") != code_digest("simulate")
 
 
 def test_manifest_checks(tmp_path):

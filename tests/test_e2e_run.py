@@ -161,6 +161,24 @@ def test_rerun_reads_the_cache_and_resumes(local_run):
                                   check_exact=False, rtol=1e-6)
 
 
+def test_changed_code_is_not_served_from_the_cache(local_run, tmp_path, monkeypatch):
+    """The track and compare keys hold a digest of the code behind them: after a tracker change the
+    same recording is tracked again instead of read back (a rerun without the change is cached)."""
+    import pipeline.bridge.batch as batch
+    from pipeline.bridge.executors import SerialExecutor
+    from pipeline.bridge.scene import BridgeSettings
+
+    manifest = write_subset(tmp_path, local_run["ids"][:1], with_bad=False)
+    kw = dict(law=local_run["out"] / "fit.json", settings=BridgeSettings(sensitivity_sigma=0.0, numerics=False),
+              executor=SerialExecutor(), report=False, quiet=True)
+    out = tmp_path / "o"
+    assert batch.run_manifest(manifest, out, **kw).n_cached == 0
+    assert batch.run_manifest(manifest, out, **kw).n_cached == 1
+    real = batch.code_digest
+    monkeypatch.setattr(batch, "code_digest", lambda stage: real(stage) + ("-changed" if stage == "track" else ""))
+    assert batch.run_manifest(manifest, out, **kw).n_cached == 0
+
+
 def test_report_opens_with_every_figure(local_run):
     from test_report import load_check
     page = local_run["out"] / "report" / "index.html"

@@ -25,7 +25,7 @@ from typing import Any, Callable
 import numpy as np
 import pandas as pd
 
-from pipeline.bridge.cache import cache_key, hash_file, stored_key
+from pipeline.bridge.cache import cache_key, code_digest, hash_file, stored_key
 from pipeline.bridge.executors import Executor, SerialExecutor, describe_error
 from pipeline.bridge.manifest import ManifestRow, read_manifest
 from pipeline.bridge.scene import BridgeSettings
@@ -281,7 +281,8 @@ def run_manifest(manifest: str | Path, out: str | Path, law: str | Path | None =
         tdir = rec_dir / "track"
         try:
             key = cache_key(stage="track", input=hash_file(row.video), meta=row.meta,
-                            sidecar=_sidecar_hash(row.video), track_settings=_track_settings())
+                            sidecar=_sidecar_hash(row.video), track_settings=_track_settings(),
+                            code=code_digest("track"))
         except PipelineError as exc:
             errors[row.id] = f"video: {describe_error(exc)}"
             continue
@@ -325,7 +326,7 @@ def run_manifest(manifest: str | Path, out: str | Path, law: str | Path | None =
             rec_dir = out / "recordings" / row.id
             t = tracked[row.id]
             key = cache_key(stage="compare", track=stored_key(rec_dir / "track" / "cache.json"), fit=fit_key,
-                            settings=settings.to_dict(), series=series_of.get(row.id))
+                            settings=settings.to_dict(), series=series_of.get(row.id), code=code_digest("simulate"))
             if stored_key(rec_dir / "comparison.json") == key:
                 try:
                     comparisons[row.id] = json.loads((rec_dir / "comparison.json").read_text())

@@ -1,7 +1,9 @@
 """Result cache keyed by what a result depends on.
 
 A key is the SHA-256 of a canonical JSON of: the input file's content hash,
-the recording's metadata, the settings, and a version number bumped when the
+the recording's metadata, the settings, a digest of the code that computes
+the result (its stage's source files: a changed tracker or simulator does
+not serve results it no longer gives) and a version number bumped when the
 meaning of results changes.  A finished result is stored with its key; a
 rerun with the same key reads it back instead of recomputing.
 """
@@ -12,6 +14,7 @@ import hashlib
 import json
 import math
 import os
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -58,6 +61,36 @@ def hash_file(path: str | os.PathLike, chunk: int = 1 << 20) -> str:
                 if not b:
                     break
                 h.update(b)
+    return h.hexdigest()
+
+
+def source_digest(*dirs: str | os.PathLike) -> str:
+    """SHA-256 over the Python sources under ``dirs`` (relative paths and contents, sorted)."""
+    h = hashlib.sha256()
+    for d in dirs:
+        root = Path(d)
+        for f in sorted(root.rglob("*.py")):
+            h.update(f.relative_to(root.parent).as_posix().encode())
+            h.update(b"\0")
+            h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+#: the package directories whose code each cached stage's results depend on
+STAGE_CODE = {"track": ("track", "io", "geometry.py"), "simulate": ("sim", "bridge", "fit", "geometry.py")}
+
+
+@lru_cache(maxsize=None)
+def code_digest(stage: str) -> str:
+    """Digest of the code behind a cached stage (``STAGE_CODE``), computed once a process."""
+    pkg = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for name in STAGE_CODE[stage]:
+        p = pkg / name
+        if p.is_dir():
+            h.update(source_digest(p).encode())
+        else:
+            h.update(p.name.encode() + b"\0" + p.read_bytes())
     return h.hexdigest()
 
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pipeline.bridge.cache import cache_key
+from pipeline.bridge.cache import cache_key, code_digest
 from pipeline.bridge.executors import Executor, SerialExecutor
 from pipeline.bridge.scene import seed_drag
 from pipeline.errors import ParameterError
@@ -97,7 +97,7 @@ def run_sweep(out: str | Path, spreading: np.ndarray | str = "1.5:5:8", length: 
             scene = {"strip": {"length": float(L), "segments": int(segments)},
                      "drop": {"area": float(area), "spreading": float(d), "center": float(L) / 2},
                      "forces": forces, "run": {"duration": float(duration), "n_output": 11}}
-            key = cache_key(stage="sweep", scene=scene)
+            key = cache_key(stage="sweep", scene=scene, code=code_digest("simulate"))
             name = f"d{d:.4g}_L{L:.4g}"
             p = cache_dir / f"{key[:20]}.json"
             try:
