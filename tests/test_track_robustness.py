@@ -2,8 +2,8 @@
 
 A handful of grid points (small 384 x 192 recordings, 44 frames): every
 target is checked against the truth files at each.  The whole grid (every
-condition x flat / open fold / encapsulating fold) is run by ``pipeline bench
-track`` (reports/bench/track.md).  Targets: R 0.2 %, U 0.5 %, impact time
+condition x flat / open fold / encapsulating fold / closing arms) is run by
+``pipeline bench track`` (reports/bench/track.md).  Targets: R 0.2 %, U 0.5 %, impact time
 0.3 frame, contact lines 1 px RMS after impact, spreading_max 1 %,
 centreline 0.5 px RMS in every frame, length 1 %, final state right.
 """
@@ -37,6 +37,10 @@ POINTS = [
     ("frontlit", "fold-encapsulated"),
     ("reflective support", "fold-encapsulated"),
     ("reflective support", "fold-open"),
+    # dry arms closing over the drop, in front of its silhouette
+    ("backlit", "fold-closing"),
+    ("jpeg 70", "fold-closing"),
+    ("no scale", "fold-closing"),
 ]
 
 

@@ -47,7 +47,10 @@ TARGETS = {"R_err_pct": 0.2, "U_err_pct": 0.5, "t_impact_err_frames": 0.3, "cont
 GRID_BASE = dict(n_frames=44, width_px=384, height_px=192, strip_length_mm=6.0, drop_radius_mm=0.7,
                  spreading_max_mm=1.8, impact_frame=8.37, fold_start_s=0.4e-3, fold_duration_s=2.4e-3)
 GRID_PRESETS = {"flat": dict(fold="none"), "fold-open": dict(fold="open"),
-                "fold-encapsulated": dict(fold="wrap", spreading_max_mm=4.4, spreading_relax=0.0)}
+                "fold-encapsulated": dict(fold="wrap", spreading_max_mm=4.4, spreading_relax=0.0),
+                # the strip narrower than the drop: its dry arms close over it, passing in front of its
+                # silhouette, their tips meeting above it (open by the shared rule)
+                "fold-closing": dict(fold="closing")}
 
 #: the conditions, one at a time off the base (name -> (scenario changes, optics changes))
 GRID_CONDITIONS = {
