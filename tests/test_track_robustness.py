@@ -54,6 +54,19 @@ def test_every_target_at_grid_point(condition, preset):
     assert r["final_state_ok"]
 
 
+def test_wrap_fold_thin_strip_other_noise_seed():
+    """The wrapping fold with a 3 px strip under another noise draw (seed 7): the wet zone turns up
+    faster than its prediction and a stretch of it is left in the air beside the strip, where only its
+    outer edge shows, 3 px away.  That lone edge is the strip's (a node in the air has no drop's
+    outline next to it), so it is taken beyond the 1.5 px a lone edge is otherwise allowed: every
+    target is met (it was lost: 24 px worst frame, the final state wrong)."""
+    r = track_grid_point("strip 3 px", "fold-encapsulated", seed=7)
+    assert "error" not in r, r.get("error")
+    for key, limit in TARGETS.items():
+        assert abs(r[key]) < limit, f"{key} = {r[key]:.3g} (target {limit})"
+    assert r["final_state_ok"]
+
+
 def test_grid_points_are_what_they_say():
     """The grid's conditions reach the renderer (a mislabelled point would test nothing)."""
     sc, op = grid_point("strip 3 px", "fold-open")

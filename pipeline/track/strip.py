@@ -821,8 +821,19 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         # one side only: pick the edge whose implied centre is nearest the prediction
         use_top = np.isfinite(c_top) & (~np.isfinite(c_bot) | (np.abs(c_top) <= np.abs(c_bot)))
         single = np.where(use_top, c_top, c_bot)
-        # a lone edge far from the prediction is more likely the drop's outline than the strip's
-        single = np.where(np.abs(single) <= single_max, single, np.nan)
+        # a lone edge far from the prediction is more likely the drop's outline than the strip's; not
+        # where a node of the wet zone lies in the air (off the strip and off the drop: a fast-turning
+        # wet zone left behind by its prediction, only its outer edge to see): the edge then found next
+        # to it is the strip's
+        if wet is not None:
+            s_w = np.linspace(0.0, state.length, m)
+            in_wet = (s_w > wet[0] + 2.0) & (s_w < wet[1] - 2.0)
+            off = np.array([[-1.0], [0.0], [1.0]])
+            f0 = sample(feature, nodes[:, 0] + off * q[:, 0], nodes[:, 1] + off * q[:, 1], fill=0.0).mean(axis=0)
+            in_air = in_wet & (f0 < AIR_LEVEL * state.level)
+            single = np.where((np.abs(single) <= single_max) | (in_air & (np.abs(single) <= search)), single, np.nan)
+        else:
+            single = np.where(np.abs(single) <= single_max, single, np.nan)
         # where the strip touches itself (arm tips closing on each other) the dark beyond its lone
         # edge is its other part, not the drop: that edge is the strip's own
         if touching is None:
@@ -1019,6 +1030,9 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
                       hidden_nodes=_hidden_beyond(hidden_dry, np.linspace(0.0, state.length, m), wet),
                       measured=measured)
 
+
+#: a node whose own feature level is below this fraction of the strip's lies in the air (off the strip)
+AIR_LEVEL = 0.3
 
 #: an end seen in a row from its tip inward over this length (px, and at least FREE_END_MIN_NODES
 #: nodes) is free: observed, not carried (shorter: a stub, or an arm just entering the silhouette,
