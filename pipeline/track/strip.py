@@ -974,6 +974,16 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         # the strip's axis observed next to them, so that the end is searched along the strip
         if capped is not None and capped.any():
             nodes = _tips_on_axis(nodes, paired, tip, nfit, capped)
+        # an end touching another part of the strip (closing arms' tips meeting): its tip nodes, with
+        # no profile of their own, follow the axis of the arm seen next to them (its own edges, or its
+        # outer edge where it lies against the other arm) instead of bending over the other arm
+        touch_axis = np.zeros(m, bool)
+        if touching[:tip + 1].any():
+            touch_axis[:tip + nfit] = seen[:tip + nfit] & (w0[:tip + nfit] > 0)
+        if touching[m - tip - 1:].any():
+            touch_axis[m - tip - nfit:] = seen[m - tip - nfit:] & (w0[m - tip - nfit:] > 0)
+        if touch_axis.any():
+            nodes = _tips_on_axis(nodes, touch_axis, tip, nfit)
         if floor is not None:
             nodes[:, 1] = np.minimum(nodes[:, 1], floor[0] * nodes[:, 0] + floor[1])
         for _chase in range(3):
