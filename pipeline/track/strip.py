@@ -991,7 +991,8 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             el, er = find_ends(feature, nodes, state.level, search, end_levels=end_levels)
             el, er = float(np.clip(el, -search, search)), float(np.clip(er, -search, search))
             if wet is not None:
-                # an end hidden in the drop's silhouette has no end of its own to find (it is carried)
+                # an end hidden in the drop's silhouette has no end of its own to find (it is carried);
+                # a free end (seen from its tip inward) has, whatever lies hidden inward of it
                 s_nodes = np.linspace(0.0, state.length, m)
                 if np.count_nonzero(hidden_dry & (s_nodes < wet[0] - 2.0)) >= 2 and not free_end[0]:
                     el = 0.0
@@ -999,9 +1000,9 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
                     er = 0.0
             # an end touching another part of the strip (closing arm tips) has no end of its own to
             # find (the dark runs on into the other part): with the rest length known, that end
-            # takes up the length the rest of the chain leaves
-            # (against the background, its own edge seen there: inside the drop's silhouette a
-            # touching end is hidden like any other)
+            # takes up the length the rest of the chain leaves.  Only where its own outer edge is
+            # seen against the background next to its tip: inside the drop's silhouette a touching
+            # end is hidden like any other
             touch_seen = touching & np.isfinite(single)
             touch_end = (bool(touching[:tip + 1].any() and touch_seen[:tip + span].any()),
                          bool(touching[m - tip - 1:].any() and touch_seen[m - tip - span:].any()))
