@@ -138,7 +138,8 @@ def test_fold_presets_final_state_by_construction():
 
 def test_preset_truth_states_follow_the_shared_rule():
     from pipeline.geometry import ENCAPSULATION_THRESHOLD, classify
-    want = {"flat": (0.0, 0.6), "fold-open": (0.0, 0.6), "fold-encapsulated": (0.85, 1.0)}
+    want = {"flat": (0.0, 0.6), "fold-open": (0.0, 0.6), "fold-encapsulated": (0.85, 1.0),
+            "fold-closing": (0.0, 0.6)}
     for name, (lo, hi) in want.items():
         sc = Scenario.preset(name, n_frames=90)
         e = _shared_rule_on_truth_files(sc)

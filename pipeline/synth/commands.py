@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 #: the names of pipeline.synth.scenario.PRESETS (kept here so that --help imports nothing heavy)
-PRESET_NAMES = ("flat", "fold-open", "fold-encapsulated")
+PRESET_NAMES = ("flat", "fold-open", "fold-encapsulated", "fold-closing")
 
 #: command-line option -> Scenario field
 _SCENARIO_OPTS = {

@@ -36,6 +36,8 @@ PRESETS = {
     "flat": dict(fold="none"),
     "fold-open": dict(fold="open"),
     "fold-encapsulated": dict(fold="wrap", spreading_max_mm=6.0, spreading_relax=0.0),
+    # a strip narrower than the drop: its dry arms close over it, in front of its silhouette (open)
+    "fold-closing": dict(fold="closing"),
 }
 
 
