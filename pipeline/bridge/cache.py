@@ -64,19 +64,19 @@ def hash_file(path: str | os.PathLike, chunk: int = 1 << 20) -> str:
     return h.hexdigest()
 
 
-def source_digest(*dirs: str | os.PathLike) -> str:
-    """SHA-256 over the Python sources under ``dirs`` (relative paths and contents, sorted)."""
+def source_digest(*paths: str | os.PathLike) -> str:
+    """SHA-256 over Python sources: each path a file, or a folder of them (relative names and
+    contents, sorted; the same wherever the code lies)."""
     h = hashlib.sha256()
-    for d in dirs:
-        root = Path(d)
-        for f in sorted(root.rglob("*.py")):
-            h.update(f.relative_to(root.parent).as_posix().encode())
+    for p in map(Path, paths):
+        for f in [p] if p.is_file() else sorted(p.rglob("*.py")):
+            h.update(f.relative_to(p.parent).as_posix().encode())
             h.update(b"\0")
             h.update(f.read_bytes())
     return h.hexdigest()
 
 
-#: the package directories whose code each cached stage's results depend on
+#: the package folders and modules whose code each cached stage's results depend on
 STAGE_CODE = {"track": ("track", "io", "geometry.py"), "simulate": ("sim", "bridge", "fit", "geometry.py")}
 
 
@@ -84,14 +84,7 @@ STAGE_CODE = {"track": ("track", "io", "geometry.py"), "simulate": ("sim", "brid
 def code_digest(stage: str) -> str:
     """Digest of the code behind a cached stage (``STAGE_CODE``), computed once a process."""
     pkg = Path(__file__).resolve().parents[1]
-    h = hashlib.sha256()
-    for name in STAGE_CODE[stage]:
-        p = pkg / name
-        if p.is_dir():
-            h.update(source_digest(p).encode())
-        else:
-            h.update(p.name.encode() + b"\0" + p.read_bytes())
-    return h.hexdigest()
+    return source_digest(*(pkg / name for name in STAGE_CODE[stage]))
 
 
 def cache_key(**parts: Any) -> str:

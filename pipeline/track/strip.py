@@ -787,12 +787,12 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
     free_end = None
     touching = None
     touch_end = (False, False)
+    s_nodes = np.linspace(0.0, state.length, m)   # the nodes' arc lengths (the spacing is kept)
     for _ in range(iterations):
         _, q = tangents_normals(nodes)
         top, bot, peak, o_t, o_b = edges_along_normals(feature, nodes, q, half, state.level, search, floor=floor,
                                                        spread=True)
         if wet is not None:
-            s_nodes = np.linspace(0.0, state.length, m)
             top = np.where((s_nodes > wet[0] - 2.0) & (s_nodes < wet[1] + 2.0), np.nan, top)
         width = top - bot
         # a fast arm's contrast spread by its motion during the exposure: its edges lie wider apart
@@ -825,15 +825,17 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         # where a node of the wet zone lies in the air (off the strip and off the drop: a fast-turning
         # wet zone left behind by its prediction, only its outer edge to see): the edge then found next
         # to it is the strip's
+        far_edge = ~(np.abs(single) <= single_max)
         if wet is not None:
-            s_w = np.linspace(0.0, state.length, m)
-            in_wet = (s_w > wet[0] + 2.0) & (s_w < wet[1] - 2.0)
-            off = np.array([[-1.0], [0.0], [1.0]])
-            f0 = sample(feature, nodes[:, 0] + off * q[:, 0], nodes[:, 1] + off * q[:, 1], fill=0.0).mean(axis=0)
-            in_air = in_wet & (f0 < AIR_LEVEL * state.level)
-            single = np.where((np.abs(single) <= single_max) | (in_air & (np.abs(single) <= search)), single, np.nan)
-        else:
-            single = np.where(np.abs(single) <= single_max, single, np.nan)
+            # (only the wet nodes whose lone edge lies beyond single_max are looked at)
+            cand = np.flatnonzero(far_edge & (np.abs(single) <= search) & (s_nodes > wet[0] + 2.0)
+                                  & (s_nodes < wet[1] - 2.0))
+            if cand.size:
+                off = np.array([[-1.0], [0.0], [1.0]])
+                f0 = sample(feature, nodes[cand, 0] + off * q[cand, 0], nodes[cand, 1] + off * q[cand, 1],
+                            fill=0.0).mean(axis=0)
+                far_edge[cand[f0 < AIR_LEVEL * state.level]] = False
+        single = np.where(far_edge, np.nan, single)
         # where the strip touches itself (arm tips closing on each other) the dark beyond its lone
         # edge is its other part, not the drop: that edge is the strip's own
         if touching is None:
@@ -965,7 +967,6 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             delta = gaussian_filter1d(delta * w, smooth, mode="nearest") / gaussian_filter1d(w, smooth, mode="nearest")
         nodes = nodes + delta[:, None] * q
         if wet is not None and not okn.all():
-            s_nodes = np.linspace(0.0, state.length, m)
             dry = (s_nodes < wet[0] - 2.0 - MENISCUS_PX) | (s_nodes > wet[1] + 2.0 + MENISCUS_PX)
             bridged = bridge_hidden(nodes, w0 >= 0.5, dry, nfit)
             measured &= ~np.any(bridged != nodes, axis=1)
@@ -993,7 +994,6 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             if wet is not None:
                 # an end hidden in the drop's silhouette has no end of its own to find (it is carried);
                 # a free end (seen from its tip inward) has, whatever lies hidden inward of it
-                s_nodes = np.linspace(0.0, state.length, m)
                 if np.count_nonzero(hidden_dry & (s_nodes < wet[0] - 2.0)) >= 2 and not free_end[0]:
                     el = 0.0
                 if np.count_nonzero(hidden_dry & (s_nodes > wet[1] + 2.0)) >= 2 and not free_end[1]:
@@ -1024,7 +1024,7 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             nodes[:, 1] = np.minimum(nodes[:, 1], floor[0] * nodes[:, 0] + floor[1])
     if wet is not None and noise is not None and seen_first is not None:
         carried = carry_hidden_ends(nodes, state.nodes if previous is None else previous, hidden_dry,
-                                    seen_first & ~hidden_dry, np.linspace(0.0, state.length, m), wet,
+                                    seen_first & ~hidden_dry, s_nodes, wet,
                                     free=tuple(f or t for f, t in zip(free_end, touch_end)))
         measured &= ~np.any(carried != nodes, axis=1)
         nodes = carried
@@ -1038,7 +1038,7 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         held = True
     return StripState(nodes=nodes, thickness=thickness, level=state.level, length=length,
                       observed=observed, thickness_clean=thickness_clean, rest_length=ref, held=held,
-                      hidden_nodes=_hidden_beyond(hidden_dry, np.linspace(0.0, state.length, m), wet),
+                      hidden_nodes=_hidden_beyond(hidden_dry, s_nodes, wet),
                       measured=measured)
 
 
