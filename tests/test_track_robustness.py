@@ -102,3 +102,16 @@ def test_every_target_with_wide_spreading(fold):
     for key, limit in TARGETS.items():
         assert abs(r[key]) < limit, f"{key} = {r[key]:.3g} (target {limit})"
     assert r["contact_missing"] == 0 and r["final_state_ok"]
+
+
+def test_closing_arm_left_on_the_background_is_found_again():
+    """Closing arms on a shiny support with dust and vignetting, under noise draw 11: an arm turning
+    over the drop faster than its prediction is left behind on the background, where no edge pulls it
+    back, and stayed lost (worst frame 55.6 px).  Turned about its contact line back onto the dark line
+    the image shows (pipeline.track.strip.reacquire_end), it is followed again: worst frame 3.7 px (the
+    contact creep of the closing fold, docs/track.md, is what is left).  The final state stays right."""
+    r = track_grid_point("reflective + dust + vignetting", "fold-closing", seed=11)
+    assert "error" not in r, r.get("error")
+    assert r["centerline_worst_rms_px"] < 5.0
+    assert r["contact_missing"] == 0 and r["final_state_ok"]
+    assert abs(r["R_err_pct"]) < TARGETS["R_err_pct"] and abs(r["U_err_pct"]) < TARGETS["U_err_pct"]

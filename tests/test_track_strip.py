@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.ndimage import gaussian_filter
 from scipy.spatial import cKDTree
 
 from pipeline.track import artificial as art
 from pipeline.track.image import make_normalizer
-from pipeline.track.strip import (StripState, arc_length, bridge_hidden, measure_rest, resample, self_touching,
-                                  update_strip)
+from pipeline.track.strip import (StripState, arc_length, bridge_hidden, lost_end_nodes, measure_rest,
+                                  reacquire_end, resample, self_touching, update_strip)
 
 H, W = 256, 512
 
@@ -352,3 +353,53 @@ def test_self_touching_marks_arms_lying_against_each_other(gap, expect):
     far_from_bend = np.abs(nodes[:, 0]) > 12.0
     assert np.all(t[far_from_bend] == expect)
     assert not t[np.abs(nodes[:, 0]) < 1.0].any()
+
+
+def _line_map(pivot, angle, length, half, drop=None):
+    """Feature map of a dark straight strip (level 1, half thickness ``half``) from ``pivot`` at
+    ``angle`` (image axes), with an optional dark disc (cx, cy, r) for a drop's silhouette."""
+    yy, xx = np.mgrid[0:H, 0:W].astype(float)
+    d = np.array([np.cos(angle), np.sin(angle)])
+    u = (xx - pivot[0]) * d[0] + (yy - pivot[1]) * d[1]
+    v = -(xx - pivot[0]) * d[1] + (yy - pivot[1]) * d[0]
+    F = np.clip(half + 0.5 - np.abs(v), 0.0, 1.0) * np.clip(np.minimum(u, length - u) + 0.5, 0.0, 1.0)
+    if drop is not None:
+        F = np.maximum(F, np.clip(drop[2] + 0.5 - np.hypot(xx - drop[0], yy - drop[1]), 0.0, 1.0))
+    return gaussian_filter(F, 0.8).astype(np.float32)   # the optics' blur
+
+
+def test_reacquire_turns_a_lost_arm_back_onto_the_strip():
+    """An arm left behind on the background (8 degrees off, its tip 8 px from the strip) is turned
+    about its pivot back onto the dark line: within 0.3 px of it all along (the turns tried step the
+    tip by 0.5 px).  A dark disc beside the strip (a drop's silhouette, dark on both sides of a node
+    inside it) does not pull it in, and an arm already on the strip is left alone (None)."""
+    pivot, angle, length = np.array([150.0, 200.0]), -1.2, 60.0
+    d_true = np.array([np.cos(angle), np.sin(angle)])
+    s = np.linspace(length, 0.0, 31)
+    drop = (pivot[0] + 45 * np.cos(angle - 0.6), pivot[1] + 45 * np.sin(angle - 0.6), 14.0)
+    for disc in (None, drop):
+        F = _line_map(pivot, angle, length, 2.0, disc)
+        a_off = angle + np.deg2rad(8.0) * (1 if disc is None else -1)
+        lost = pivot + s[:, None] * np.array([np.cos(a_off), np.sin(a_off)])
+        assert np.max(np.abs((lost - pivot) @ np.array([-d_true[1], d_true[0]]))) > 7.0
+        out = reacquire_end(F, lost, 0, len(s) - 1, 1.0, 2.0, reach=24.0)
+        assert out is not None
+        v = (out - pivot) @ np.array([-d_true[1], d_true[0]])
+        assert np.max(np.abs(v)) < 0.3
+        assert np.array_equal(out[-1], lost[-1])   # the pivot stays
+    on = pivot + s[:, None] * d_true
+    assert reacquire_end(_line_map(pivot, angle, length, 2.0), on, 0, len(s) - 1, 1.0, 2.0, reach=24.0) is None
+
+
+def test_lost_end_nodes_counts_only_unmeasured_dry_nodes_on_the_background():
+    """Nodes on the background count as lost only where dry and not measured this frame, tips apart."""
+    F = np.zeros((H, W), np.float32)
+    F[100:104, 50:150] = 1.0
+    nodes = np.column_stack([np.linspace(50, 250, 41), np.full(41, 101.5)])   # half on the strip
+    st = StripState(nodes=nodes, thickness=4.0, level=1.0, length=200.0, measured=np.zeros(41, bool))
+    dry = np.ones(41, bool)
+    left, right = lost_end_nodes(F, st, dry, tip=1)
+    assert left == 0 and right == 20   # x >= 150 off the strip: nodes 20..39 (node 40 is the tip)
+    st.measured = np.arange(41) > 30
+    assert lost_end_nodes(F, st, dry, tip=1) == (0, 11)   # nodes 20..30
+    assert lost_end_nodes(F, st, np.arange(41) < 25, tip=1) == (0, 5)   # nodes 20..24

@@ -1331,3 +1331,81 @@ def carry_hidden_ends(nodes: np.ndarray, pred: np.ndarray, hidden: np.ndarray, c
         part = slice(0, a) if side == 0 else slice(a + 1, m)
         out[part] = out[a] + (pred[part] - pred[a]) @ rot.T
     return out
+
+
+#: an end with this many interior dry nodes on the background (off the strip) is searched for afresh
+LOST_END_NODES = 3
+
+#: the re-acquisition searches turns moving the tip by up to this many normal search windows
+REACQUIRE_WINDOWS = 4.0
+
+
+def reacquire_end(feature: np.ndarray, nodes: np.ndarray, side: int, pivot: int, level: float, half: float,
+                  reach: float, floor: tuple[float, float] | None = None) -> np.ndarray | None:
+    """An end lost by the tracking (left on the background) found again by turning it about a pivot.
+
+    A dry arm that turns faster than the normal search window allows (its
+    motion changing abruptly: a closing arm accelerating over the drop) is
+    left behind on the background, where no edge pulls it back.  The end's
+    part beyond ``pivot`` (towards the tip on ``side``: 0 the first node, 1
+    the last) is turned rigidly about the pivot node, the tip moving by up
+    to ``reach`` px either way, and the turn whose nodes lie best on a dark
+    line of the strip's width is kept: each node scores its feature level
+    less the larger of the two levels ``half + 2`` px to either side along
+    its normal (a thin dark line scores the strip's level; the inside of the
+    drop's silhouette, dark on both sides, and its outline, dark on one, score
+    nothing).  A position below the support's line scores nothing.
+
+    Returns the chain with that part turned, or None when no turn scores
+    better than the present one by a quarter of the strip's level times the
+    number of nodes turned off the strip.
+    """
+    m = nodes.shape[0]
+    sel = np.arange(0, pivot) if side == 0 else np.arange(pivot + 1, m)
+    if sel.size < 3:
+        return None
+    p0 = nodes[pivot]
+    rel = nodes[sel] - p0
+    arm = float(np.max(np.hypot(rel[:, 0], rel[:, 1])))
+    if arm < 3.0:
+        return None
+    d_max = min(0.5 * np.pi, reach / arm)
+    n_ang = int(np.ceil(2 * reach / 0.5)) + 1
+    ang = np.linspace(-d_max, d_max, n_ang)
+    c, s = np.cos(ang)[:, None], np.sin(ang)[:, None]
+    x = p0[0] + c * rel[None, :, 0] - s * rel[None, :, 1]
+    y = p0[1] + s * rel[None, :, 0] + c * rel[None, :, 1]
+    _, q = tangents_normals(nodes)
+    qx, qy = q[sel, 0][None, :], q[sel, 1][None, :]
+    qx, qy = c * qx - s * qy, s * qx + c * qy
+    d = half + 2.0
+    f0 = sample(feature, x.ravel(), y.ravel(), fill=0.0).reshape(x.shape)
+    fa = sample(feature, (x + d * qx).ravel(), (y + d * qy).ravel(), fill=0.0).reshape(x.shape)
+    fb = sample(feature, (x - d * qx).ravel(), (y - d * qy).ravel(), fill=0.0).reshape(x.shape)
+    score = f0 - np.maximum(fa, fb)
+    if floor is not None:
+        score = np.where(y > floor[0] * x + floor[1] + FLOOR_SNAP_PX, 0.0, score)
+    total = np.clip(score, 0.0, None).sum(axis=1)
+    best = int(np.argmax(total))
+    here = int(np.argmin(np.abs(ang)))
+    off = int(np.count_nonzero(f0[here] < 0.5 * level))
+    if best == here or total[best] - total[here] < 0.25 * level * max(off, 1):
+        return None
+    out = nodes.copy()
+    out[sel, 0], out[sel, 1] = x[best], y[best]
+    return out
+
+
+def lost_end_nodes(feature: np.ndarray, st: StripState, dry: np.ndarray, tip: int) -> tuple[int, int]:
+    """Interior dry nodes of each half of the chain with no edge of their own this frame and lying on
+    the background (below half the strip's level: off the strip and off the drop), the tip nodes
+    left out."""
+    nodes = st.nodes
+    m = nodes.shape[0]
+    v = sample(feature, nodes[:, 0], nodes[:, 1], fill=0.0)
+    off = (v < 0.5 * st.level) & dry
+    if st.measured is not None:
+        off &= ~st.measured
+    off[:tip] = False
+    off[m - tip:] = False
+    return int(np.count_nonzero(off[:m // 2])), int(np.count_nonzero(off[m // 2:]))

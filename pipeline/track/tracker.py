@@ -24,7 +24,8 @@ from pipeline.track.contact import ContactHold, contact_velocity, jump_limits, m
 from pipeline.track.drop import Circle, fit_drop, rough_drop
 from pipeline.track.image import frame_quality, make_normalizer, sample
 from pipeline.track.settings import TrackSettings
-from pipeline.track.strip import StripState, arc_length, measure_rest, resample, update_strip
+from pipeline.track.strip import (MENISCUS_PX, REACQUIRE_WINDOWS, LOST_END_NODES, StripState, arc_length,
+                                  lost_end_nodes, measure_rest, reacquire_end, resample, update_strip)
 from pipeline.track.trajectory import fit_ballistic, impact_instant
 
 FRAME_COLUMNS = ["frame", "time_s", "phase", "drop_x_mm", "drop_z_mm", "drop_radius_mm", "contact_left_mm",
@@ -701,6 +702,48 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
 
 def _track_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None, s: TrackSettings,
                  wet, floor, noise) -> StripState:
+    """The strip in a new frame (:func:`_follow_strip`), a lost dry end searched for afresh.
+
+    After impact, a dry end with ``LOST_END_NODES`` or more interior nodes
+    on the background was left behind by an arm whose motion changed faster
+    than the prediction and the search window follow (a closing arm
+    accelerating over the drop).  It is turned about the contact line to
+    where the image shows a dark line of the strip's width
+    (:func:`pipeline.track.strip.reacquire_end`) and the frame is tracked
+    again from there; the new result is kept when it leaves at most half as
+    many nodes of that end on the background and sees nearly as much of the
+    strip (observed fraction within 0.05).
+    """
+    new = _follow_strip(F, state, prev_nodes, s, wet, floor, noise)
+    if prev_nodes is None or wet is None:
+        return new
+    m = new.nodes.shape[0]
+    s_nodes = np.linspace(0.0, new.length, m)
+    spacing = new.length / max(m - 1, 1)
+    tip = max(1, int(np.ceil(new.thickness / spacing)))
+    sides = ((s_nodes < wet[0] - 2.0 - MENISCUS_PX), (s_nodes > wet[1] + 2.0 + MENISCUS_PX))
+    lost = lost_end_nodes(F, new, sides[0] | sides[1], tip)
+    for side in (0, 1):
+        if lost[side] < LOST_END_NODES or not sides[side].any():
+            continue
+        pivot = int(np.argmin(np.abs(s_nodes - wet[side])))
+        turned = reacquire_end(F, new.nodes, side, pivot, new.level, 0.5 * new.thickness,
+                               REACQUIRE_WINDOWS * s.search_px, floor)
+        if turned is None:
+            continue
+        pred = StripState(turned, new.thickness, new.level, new.length, thickness_clean=new.thickness_clean,
+                          rest_length=new.rest_length)
+        alt = update_strip(F, pred, s.search_px, s.strip_iterations, s.smooth_nodes, wet=wet, floor=floor,
+                           noise=noise, previous=turned)
+        if lost_end_nodes(F, alt, sides[0] | sides[1], tip)[side] <= 0.5 * lost[side] \
+                and alt.observed >= new.observed - 0.05:
+            new = alt
+            lost = lost_end_nodes(F, new, sides[0] | sides[1], tip)
+    return new
+
+
+def _follow_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None, s: TrackSettings,
+                  wet, floor, noise) -> StripState:
     """The strip in a new frame, predicted with its last motion (after impact).
 
     The prediction moves every node by its last motion, damped (x 0.8) and
