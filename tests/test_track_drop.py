@@ -8,6 +8,7 @@ import pytest
 from pipeline.track import artificial as art
 from pipeline.track.drop import fit_circle_algebraic, fit_circle_geometric, fit_circle_robust, fit_drop, rough_drop
 from pipeline.track.image import make_normalizer
+from pipeline.track.strip import tangents_normals
 
 
 def circle_points(xc, yc, r, n, rng, noise=0.0, arc=2 * np.pi):
@@ -228,3 +229,34 @@ def test_frame_quality_levels_from_the_histogram():
         flat = np.full((64, 128), full // 2, dt)
         flat[0, 0] = full   # one hot pixel is not an image
         assert not frame_quality(flat, full)[0]
+
+
+@pytest.mark.parametrize("angle_deg", [5.0, 20.0, 60.0, 90.0])
+def test_crossing_slope_is_the_sine_of_the_crossing_angle(angle_deg):
+    """A straight wet face crossing a circle of radius 40 px at angle a to its tangent there: the gap
+    |face - centre| - r grows along the face at sin(a) per px at the crossing (closed form)."""
+    from pipeline.track.contact import crossing_slope
+    r, a = 40.0, np.deg2rad(angle_deg)
+    p = np.array([r, 0.0])            # the crossing, on the circle about the origin
+    tangent = np.array([0.0, 1.0])
+    d = np.cos(a) * tangent + np.sin(a) * np.array([1.0, 0.0])   # outward at angle a to the tangent
+    s = np.linspace(-30.0, 30.0, 121)
+    nodes = p + s[:, None] * d
+    # the face is the centreline offset by half along the normal: put the centreline half inside
+    _, q = tangents_normals(nodes)
+    half = 2.0
+    slope = crossing_slope((0.0, 0.0, r), nodes - half * q, half, 30.0, window=1.0)
+    assert slope == pytest.approx(np.sin(a), abs=0.01)
+
+
+def test_grazing_crossing_keeps_the_prediction_a_steep_one_the_measurement():
+    """Inverse-variance weights: at a crossing of slope GAP_SIGMA / sigma_pred the two count equally;
+    a grazing crossing (slope 0.01) moves the prediction by a few hundredths of the difference, a steep
+    one (slope 1) keeps the measurement to within 4 %; no slope (no circle there): the measurement."""
+    from pipeline.track.contact import GAP_SIGMA_PX, fuse_with_prediction
+    assert fuse_with_prediction(10.0, 0.0, GAP_SIGMA_PX / 1.0, 1.0) == pytest.approx(5.0)
+    assert fuse_with_prediction(10.0, 0.0, 0.01, 1.0) < 0.03 * 10.0
+    assert fuse_with_prediction(10.0, 0.0, -1.0, 1.0) > 0.96 * 10.0
+    assert fuse_with_prediction(10.0, 0.0, float("nan"), 1.0) == 10.0
+    # a fast line (its prediction uncertain by its last move, 8 px) keeps even a shallow crossing
+    assert fuse_with_prediction(10.0, 0.0, 0.2, 8.0) > 0.98 * 10.0

@@ -115,3 +115,20 @@ def test_closing_arm_left_on_the_background_is_found_again():
     assert r["centerline_worst_rms_px"] < 5.0
     assert r["contact_missing"] == 0 and r["final_state_ok"]
     assert abs(r["R_err_pct"]) < TARGETS["R_err_pct"] and abs(r["U_err_pct"]) < TARGETS["U_err_pct"]
+
+
+@pytest.mark.parametrize("condition, before", [("frontlit", (3.47, 0.84)), ("strip 3 px", (3.81, 6.48)),
+                                               ("defocus 1.5 px + exposure 0.8", (4.23, 7.74))])
+def test_closing_contact_lines_at_a_grazing_crossing(condition, before):
+    """An arm closing over the drop meets the free-surface circle at a grazing angle: the wet face lies
+    within 0.3 px of the circle over 20 px of strip, and the crossing is not located by the image (it
+    crept 5-9 px up or down the arm: contact lines ``before[0]`` px RMS, spreading_max ``before[1]`` %
+    off).  Weighed against the prediction by the crossing's slope (pipeline.track.contact.
+    fuse_with_prediction), the contact lines meet their 1 px target and spreading_max stays within 2 %
+    (1 % where the strip is sharp)."""
+    r = track_grid_point(condition, "fold-closing")
+    assert "error" not in r, r.get("error")
+    assert r["contact_rms_px"] < TARGETS["contact_rms_px"] < before[0]
+    assert r["contact_missing"] == 0 and r["final_state_ok"]
+    limit = 2.0 if condition.startswith("defocus") else TARGETS["spreading_max_err_pct"]
+    assert abs(r["spreading_max_err_pct"]) < limit

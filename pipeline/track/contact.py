@@ -529,6 +529,50 @@ class ContactHold:
         return (out[0], out[1]), released
 
 
+#: uncertainty of the gap between the wet face and the free-surface circle, px (the face's and the
+#: circle's sub-pixel errors together)
+GAP_SIGMA_PX = 0.2
+
+#: smallest uncertainty of a contact line's prediction, px (a line at rest; a moving line's
+#: prediction is uncertain by its last move)
+PREDICTION_SIGMA_PX = 1.0
+
+
+def crossing_slope(circle: tuple[float, float, float], nodes: np.ndarray, half: float, s0: float,
+                   window: float = 3.0) -> float:
+    """Slope d(gap)/ds of the wet face's distance to the free-surface circle at arc length ``s0``.
+
+    ``gap(s) = |face(s) - centre| - r``; the contact line is where it
+    changes sign.  The slope (least squares over ``s0 +- window`` px) is the
+    sine of the angle at which the face meets the circle: a steep crossing
+    is located to ``GAP_SIGMA_PX / slope``; a grazing one (the strip lying
+    along the free surface over px, an arm closing tangent to the drop) is
+    not located by the image at all.
+    """
+    s = arc_length(nodes)
+    sel = np.abs(s - s0) <= window
+    if np.count_nonzero(sel) < 3:
+        return np.nan
+    _, q = tangents_normals(nodes)
+    face = nodes[sel] + half * q[sel]
+    g = np.hypot(face[:, 0] - circle[0], face[:, 1] - circle[1]) - circle[2]
+    return float(np.polyfit(s[sel], g, 1)[0])
+
+
+def fuse_with_prediction(measured: float, predicted: float, slope: float, sigma_pred: float) -> float:
+    """A contact line measured at a crossing of slope ``slope`` combined with its prediction.
+
+    The weights are the inverse variances: the crossing's ``(GAP_SIGMA_PX /
+    |slope|)**2``, the prediction's ``sigma_pred**2``.  A steep crossing
+    keeps its measurement; a grazing one keeps the prediction (the image does
+    not say where along the tangent stretch the liquid leaves the strip).
+    """
+    if not np.isfinite(slope):
+        return measured
+    w = 1.0 / (1.0 + (GAP_SIGMA_PX / max(abs(slope), 1e-9) / sigma_pred) ** 2)
+    return predicted + w * (measured - predicted)
+
+
 #: damping of the contact lines' last motion in their prediction
 VELOCITY_DAMPING = 0.7
 

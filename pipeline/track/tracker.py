@@ -20,7 +20,8 @@ from pipeline.errors import InputError, MeasurementError, ParameterError, Pipeli
 from pipeline.geometry import angle_swept, classify, encapsulation_of, polygon_centroid, shoelace, wet_polyline
 from pipeline.outputs import atomic_output_dir, write_json
 from pipeline.progress import progress as progress_bar
-from pipeline.track.contact import ContactHold, contact_velocity, jump_limits, measure_contacts, project
+from pipeline.track.contact import (PREDICTION_SIGMA_PX, ContactHold, contact_velocity, crossing_slope,
+                                    fuse_with_prediction, jump_limits, measure_contacts, project)
 from pipeline.track.drop import Circle, fit_drop, rough_drop
 from pipeline.track.image import frame_quality, make_normalizer, sample
 from pipeline.track.settings import TrackSettings
@@ -517,11 +518,23 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
             n_contact += 1
             if cr is None:
                 continue
+            # the prediction of each side as the hold makes it (a side held last frame: without motion)
+            pred_c = None if prev_contacts is None else tuple(
+                prev_contacts[k] + (0.0 if vel_c is None or hold.held[k] else vel_c[k]) for k in range(2))
             (cr.s_left, cr.s_right), released = hold.apply(
                 (cr.s_left, cr.s_right), cr.agree, prev_contacts, vel_c,
                 None if n_contact <= 3 else jump_limits(prev_contacts, prev2_contacts, r_est))
             if released:
                 prev_contacts = None   # the motion prediction restarts from the released measurement
+            elif cr.circle is not None and prev_contacts is not None and n_contact > 3:
+                # a crossing at a grazing angle does not locate the contact line: weighed against the
+                # prediction (crossing_slope, fuse_with_prediction)
+                fused = []
+                for k, sk in enumerate((cr.s_left, cr.s_right)):
+                    last = 0.0 if prev2_contacts is None else abs(prev_contacts[k] - prev2_contacts[k])
+                    slope = crossing_slope(cr.circle, state.nodes, 0.5 * state.thickness, sk)
+                    fused.append(fuse_with_prediction(sk, pred_c[k], slope, max(PREDICTION_SIGMA_PX, last)))
+                cr.s_left, cr.s_right = fused
             cont[i] = cr
             s_mid = 0.5 * (cr.s_left + cr.s_right)
             prev2_contacts, prev_contacts = prev_contacts, (cr.s_left, cr.s_right)
