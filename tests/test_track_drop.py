@@ -260,3 +260,24 @@ def test_grazing_crossing_keeps_the_prediction_a_steep_one_the_measurement():
     assert fuse_with_prediction(10.0, 0.0, float("nan"), 1.0) == 10.0
     # a fast line (its prediction uncertain by its last move, 8 px) keeps even a shallow crossing
     assert fuse_with_prediction(10.0, 0.0, 0.2, 8.0) > 0.98 * 10.0
+
+
+def test_mouth_seed_lies_in_the_liquid_beyond_the_wet_zone():
+    """A U-shaped wet face (a cup) holding liquid that rises into a ball above its mouth: the seed is
+    half a chord above the middle of the chord between the contact lines, inside the ball; where the
+    mouth opens onto the air it is None."""
+    from pipeline.track.contact import mouth_seed
+    from pipeline.track.strip import arc_length
+    th = np.linspace(np.pi * 0.1, np.pi * 0.9, 161)
+    nodes = np.column_stack([100 + 30 * np.cos(th), 100 + 30 * np.sin(th)])   # the cup, opening upwards
+    s = arc_length(nodes)
+    face = nodes.copy()
+    F = np.zeros((200, 200), np.float32)
+    yy, xx = np.mgrid[0:200, 0:200]
+    F[np.hypot(xx - 100, yy - 80) < 25] = 1.0          # the ball above the mouth (y = 100 + 30 sin 0.1 pi)
+    p = mouth_seed(F, nodes, face, s, (s[0], s[-1]), 0.5)
+    chord = 2 * 30 * np.cos(0.1 * np.pi)
+    assert p is not None
+    assert p[0] == pytest.approx(100.0, abs=1e-6)
+    assert p[1] == pytest.approx(100 + 30 * np.sin(0.1 * np.pi) - 0.5 * chord, abs=1e-6)
+    assert mouth_seed(np.zeros_like(F), nodes, face, s, (s[0], s[-1]), 0.5) is None

@@ -215,3 +215,30 @@ def test_demo_closing_fold_dry_ends_inside_the_drop(rid):
         zt = np.interp(c.s_mm, t.s_mm, t.z_mm)
         rms = np.sqrt(np.mean((c.x_mm - xt) ** 2 + (c.z_mm - zt) ** 2)) / px
         assert rms < 5.0, (k, rms)
+
+
+@pytest.mark.parametrize("rid, missing_before", [("r16_fast", 3), ("r16_faster", 7)])
+def test_demo_closing_folds_have_contact_lines_in_every_frame(rid, missing_before):
+    """Demo closing folds (data/demo): at the end the strip closes round the drop's lower part and the
+    rest of it is a ball above the mouth of the wet zone.  From a seed in the body below, every ray
+    meets the wet zone and the free surface is not seen: ``missing_before`` frames had no contact lines
+    (the summary's encapsulation then came from older frames).  Rays cast again from the mouth of the
+    wet zone (pipeline.track.contact.mouth_seed) see the ball: contact lines in every frame after
+    impact, on the drop's outline where it meets the strip (their arc lengths carry the guessed length
+    of the hidden dry ends, 2-5 px here)."""
+    from pathlib import Path
+
+    import pandas as pd
+
+    from pipeline.track import track_recording
+
+    demo = Path(__file__).resolve().parents[1] / "data" / "demo"
+    tf = pd.read_csv(demo / f"{rid}.truth_frames.csv").set_index("frame")
+    res = track_recording(demo / f"{rid}.avi")
+    f = res.frames.set_index("frame")
+    after = tf.index[tf.contact_left_mm.notna()]
+    assert f.contact_left_mm.reindex(after).notna().all() and f.contact_right_mm.reindex(after).notna().all()
+    err = np.r_[f.contact_left_mm.reindex(after) - tf.contact_left_mm[after],
+                f.contact_right_mm.reindex(after) - tf.contact_right_mm[after]] / res.summary["mm_per_px"]
+    assert np.sqrt(np.mean(err ** 2)) < 1.5
+    assert np.max(np.abs(err)) < 6.0

@@ -187,6 +187,41 @@ def project(points: np.ndarray, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return s, d
 
 
+def strip_band(shape: tuple[int, int], nodes: np.ndarray, include: np.ndarray, half: float) -> np.ndarray:
+    """Mask (uint8) of the strip where it stops the rays: the ``include`` runs of the chain, drawn
+    ``2 half + 2`` px wide."""
+    band = np.zeros(shape, np.uint8)
+    runs = np.flatnonzero(np.diff(np.concatenate([[0], include.astype(np.int8), [0]])))
+    pts = [np.rint(nodes[a:b] * 16).astype(np.int32).reshape(-1, 1, 2) for a, b in zip(runs[::2], runs[1::2])]
+    cv2.polylines(band, pts, False, 1, thickness=max(1, int(round(2 * half + 2))), lineType=cv2.LINE_8, shift=4)
+    return band
+
+
+def mouth_seed(feature: np.ndarray, nodes: np.ndarray, face: np.ndarray, s_all: np.ndarray,
+               contacts: tuple[float, float], level: float) -> tuple[float, float] | None:
+    """A point inside the liquid just beyond the mouth of the wet zone, or None.
+
+    The chord between the wet face's points at ``contacts`` closes the wet
+    zone; the free surface bulges beyond it.  The point half a chord beyond
+    the chord's middle, away from the wet face's centroid, is returned when
+    it lies in the liquid (feature above ``level``).
+    """
+    pl = np.array([np.interp(contacts[0], s_all, face[:, 0]), np.interp(contacts[0], s_all, face[:, 1])])
+    pr = np.array([np.interp(contacts[1], s_all, face[:, 0]), np.interp(contacts[1], s_all, face[:, 1])])
+    wet = (s_all >= contacts[0]) & (s_all <= contacts[1])
+    chord = float(np.hypot(*(pr - pl)))
+    if np.count_nonzero(wet) < 3 or chord < 2.0:
+        return None
+    mid = 0.5 * (pl + pr)
+    d = mid - face[wet].mean(axis=0)
+    n = np.array([-(pr - pl)[1], (pr - pl)[0]]) / chord
+    n = n if np.dot(n, d) >= 0 else -n   # the chord's normal pointing away from the wet zone
+    p = mid + 0.5 * chord * n
+    if float(sample(feature, np.array([p[0]]), np.array([p[1]]), fill=0.0)[0]) <= level:
+        return None
+    return float(p[0]), float(p[1])
+
+
 def circle_face_crossings(circle: tuple[float, float, float], nodes: np.ndarray, half: float,
                           s_mid: float, prev: tuple[float, float] | None = None,
                           max_jump: float | None = None,
@@ -334,7 +369,8 @@ CROSSCHECK_PX = 3.0
 def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_level: float,
                      s_mid: float, seed: tuple[float, float], radius: float, offsets: tuple,
                      outlier_sigma: float = 3.0, prev: tuple[float, float] | None = None,
-                     velocity: tuple[float, float] | None = None, held: bool = False) -> ContactResult | None:
+                     velocity: tuple[float, float] | None = None, held: bool = False,
+                     measured: np.ndarray | None = None) -> ContactResult | None:
     """Contact lines of one frame after impact (not yet held against jumps: see :class:`ContactHold`).
 
     The crossings of the free-surface circle with the wet face (the
@@ -370,6 +406,10 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
         A side is held by :class:`ContactHold`: the run is measured even
         where the circle's crossings lie near their prediction (its
         agreement with the circle can release the hold).
+    measured : ndarray of bool, shape (M,), optional
+        Nodes of the centreline placed from this frame's image (the rest
+        inferred): where the rays see too little free surface, they are cast
+        again past the inferred dry nodes.
 
     Returns
     -------
@@ -394,11 +434,7 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
             d = dry.nonzero()[0]
             both = sample(feature, nodes[d, 0] + off * q[d, 0], nodes[d, 1] + off * q[d, 1], fill=0.0)
             inc[d[(both > level).all(axis=0)]] = False
-    band = np.zeros((h, w), np.uint8)
-    runs = np.flatnonzero(np.diff(np.concatenate([[0], inc.astype(np.int8), [0]])))
-    band_pts = [np.rint(nodes[a:b] * 16).astype(np.int32).reshape(-1, 1, 2) for a, b in zip(runs[::2], runs[1::2])]
-    cv2.polylines(band, band_pts, False, 1, thickness=max(1, int(round(2 * half + 2))), lineType=cv2.LINE_8,
-                  shift=4)
+    band = strip_band((h, w), nodes, inc, half)
     reach = None
     if prev is not None:
         # the spread drop's free surface runs out to the contact lines, far beyond 1.9 R once the
@@ -412,6 +448,22 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
             far = max(far, float(np.hypot(fx - seed[0], fy - seed[1])))
         reach = min(far + max(MIN_JUMP_PX, 0.25 * radius) + 2.0, float(np.hypot(h, w)))
     pts = outline_rays(feature, seed, radius, level, band, reach=reach)
+    if pts.shape[0] < 12 and prev is not None:
+        # the seed sees no free surface: the drop pinched into a ball above a strip closing round
+        # its lower part (from the body below, every ray meets the wet zone), and the strip's dry
+        # ends, hidden inside the ball, placed there by inference (continuity), across the rays.
+        # Rays again, from the mouth of the wet zone (beyond the chord between the last contact
+        # lines) as well, past the inferred dry nodes (guesses, not the strip seen)
+        seeds = [seed]
+        mouth = mouth_seed(feature, nodes, face, s_all, prev, level)
+        if mouth is not None:
+            seeds.append(mouth)
+        band2 = band if measured is None else strip_band((h, w), nodes, inc & ~(dry & ~measured), half)
+        for sd in seeds:
+            for bd in ((band, band2) if sd is not seed else (band2,)):
+                pts_m = outline_rays(feature, sd, radius, level, bd, reach=reach)
+                if pts_m.shape[0] > pts.shape[0]:
+                    pts, seed = pts_m, sd
     circle = None
     centroid = None
     result = None
@@ -475,7 +527,12 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
     if circle is not None and result.method != "run":
         cx, cy = circle[0], circle[1]
         if float(sample(feature, np.array([cx]), np.array([cy]), fill=0.0)[0]) > level:
-            k = int(np.argmin(np.hypot(nodes[:, 0] - cx, nodes[:, 1] - cy)))
+            # on the liquid's side of the wet face (its nearest wet node: a dry arm hidden inside the
+            # silhouette may pass nearer, either way round)
+            wet_i = np.flatnonzero((s_all >= result.s_left) & (s_all <= result.s_right))
+            if wet_i.size == 0:
+                wet_i = np.arange(nodes.shape[0])
+            k = int(wet_i[np.argmin(np.hypot(nodes[wet_i, 0] - cx, nodes[wet_i, 1] - cy))])
             if float(np.dot([cx - nodes[k, 0], cy - nodes[k, 1]], q[k])) > half + 2.0:
                 result.seed = (float(cx), float(cy))
     return result

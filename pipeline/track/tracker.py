@@ -410,6 +410,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
     contact_started = False
     s_mid = None
     prev_contacts = prev2_contacts = None
+    contact_frame = None   # the frame of prev_contacts
     n_contact = 0
     hold = ContactHold()
     seed = None
@@ -514,7 +515,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
             vel_c = contact_velocity(prev_contacts, prev2_contacts)
             cr = measure_contacts(F, state.nodes, 0.5 * state.thickness, rim if rim else 0.8, s_mid, seed, r_est,
                                   s.contact_offsets_px, s.outlier_sigma, prev_contacts, velocity=vel_c,
-                                  held=any(hold.held))
+                                  held=any(hold.held), measured=state.measured)
             n_contact += 1
             if cr is None:
                 continue
@@ -526,9 +527,10 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
                 None if n_contact <= 3 else jump_limits(prev_contacts, prev2_contacts, r_est))
             if released:
                 prev_contacts = None   # the motion prediction restarts from the released measurement
-            elif cr.circle is not None and prev_contacts is not None and n_contact > 3:
+            elif cr.circle is not None and prev_contacts is not None and n_contact > 3 and contact_frame == i - 1:
                 # a crossing at a grazing angle does not locate the contact line: weighed against the
-                # prediction (crossing_slope, fuse_with_prediction)
+                # prediction (crossing_slope, fuse_with_prediction); only a prediction from the frame
+                # before (after frames without contact lines it is stale)
                 fused = []
                 for k, sk in enumerate((cr.s_left, cr.s_right)):
                     last = 0.0 if prev2_contacts is None else abs(prev_contacts[k] - prev2_contacts[k])
@@ -538,6 +540,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
             cont[i] = cr
             s_mid = 0.5 * (cr.s_left + cr.s_right)
             prev2_contacts, prev_contacts = prev_contacts, (cr.s_left, cr.s_right)
+            contact_frame = i
             if cr.seed is not None:
                 seed = cr.seed
     finally:
