@@ -607,13 +607,15 @@ def crossing_slope(circle: tuple[float, float, float], nodes: np.ndarray, half: 
     not located by the image at all.
     """
     s = arc_length(nodes)
-    sel = np.abs(s - s0) <= window
-    if np.count_nonzero(sel) < 3:
+    idx = np.flatnonzero(np.abs(s - s0) <= window)
+    if idx.size < 3:
         return np.nan
-    _, q = tangents_normals(nodes)
-    face = nodes[sel] + half * q[sel]
+    lo, hi = max(idx[0] - 1, 0), min(idx[-1] + 2, nodes.shape[0])   # the tangents need a neighbour
+    _, q = tangents_normals(nodes[lo:hi])
+    face = nodes[idx] + half * q[idx - lo]
     g = np.hypot(face[:, 0] - circle[0], face[:, 1] - circle[1]) - circle[2]
-    return float(np.polyfit(s[sel], g, 1)[0])
+    x = s[idx] - s[idx].mean()
+    return float(np.dot(x, g - g.mean()) / np.dot(x, x))
 
 
 def fuse_with_prediction(measured: float, predicted: float, slope: float, sigma_pred: float) -> float:
