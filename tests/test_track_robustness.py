@@ -132,3 +132,56 @@ def test_closing_contact_lines_at_a_grazing_crossing(condition, before):
     assert r["contact_missing"] == 0 and r["final_state_ok"]
     limit = 2.0 if condition.startswith("defocus") else TARGETS["spreading_max_err_pct"]
     assert abs(r["spreading_max_err_pct"]) < limit
+
+
+def _tilted(condition, preset, degrees, seed=3):
+    """A grid point's recording as seen by a camera tilted by ``degrees`` (the frames rotated about
+    the image centre, bilinear), its truth centreline in the rotated image's px, and the tracking."""
+    import cv2
+    import numpy as np
+
+    from pipeline.synth import render_frames, truth_centerline, truth_frames, truth_summary
+    from pipeline.synth.render import Renderer
+    from pipeline.track import track_frames
+
+    sc, op = grid_point(condition, preset, seed)
+    frames = list(render_frames(sc, op, seed=seed))
+    h, w = frames[0].shape
+    M = cv2.getRotationMatrix2D(((w - 1) / 2, (h - 1) / 2), degrees, 1.0)
+    rot = [cv2.warpAffine(f.astype(np.float32), M, (w, h), flags=cv2.INTER_LINEAR,
+                          borderMode=cv2.BORDER_REPLICATE).astype(f.dtype) for f in frames]
+    res = track_frames(rot, fps=sc.fps, strip_length_mm=sc.strip_length_mm, mm_per_px=sc.mm_per_px,
+                       gravity_m_s2=sc.gravity_m_s2, strip_thickness_mm=sc.strip_thickness_mm,
+                       full_scale=op.full_scale)
+    rd = Renderer(sc, op, seed)
+    tc = truth_centerline(sc)
+    c0, r0 = res.summary["origin_px"]
+    worst = 0.0
+    for k, grp in tc.groupby("frame"):
+        p = rd.to_px(np.c_[grp.x_mm, grp.z_mm]) @ M[:, :2].T + M[:, 2]
+        mine = res.centerline[res.centerline.frame == k]
+        u = c0 + np.interp(grp.s_mm, mine.s_mm, mine.x_mm) / sc.mm_per_px
+        v = r0 - np.interp(grp.s_mm, mine.s_mm, mine.z_mm) / sc.mm_per_px
+        worst = max(worst, float(np.sqrt(np.mean((u - p[:, 0]) ** 2 + (v - p[:, 1]) ** 2))))
+    tf = truth_frames(sc)
+    return res, worst, truth_summary(sc, tf, op)
+
+
+@pytest.mark.parametrize("preset, degrees", [("flat", -2.0), ("fold-open", 3.0)])
+def test_tilted_camera(preset, degrees):
+    """A camera tilted by 2-3 degrees (the strip at rest 10-16 px higher at one end than the other):
+    the rest detection follows the strip along the line fitted to a first pass (it had found only the
+    180 px of the 300 px strip lying within its search of the row it started from, and the whole
+    recording was lost: 16-32 px worst frame at 1-3 degrees), and a resting end's tip follows the
+    axis of the strip next to it (the support stops the strip only from below: the tip's noise,
+    clipped there, walked it 2 px up, 0.99 px worst frame at -2 degrees).  Centreline within 0.5 px RMS
+    of the rotated truth in every frame, in the image's axes; R, U, impact and the state as untilted."""
+    res, worst, truth = _tilted("backlit", preset, degrees)
+    s = res.summary
+    assert worst < TARGETS["centerline_worst_rms_px"], worst
+    assert abs(s["drop_radius_mm"] / truth["drop_radius_mm"] - 1) * 100 < TARGETS["R_err_pct"]
+    assert abs(s["impact_velocity_m_s"] / truth["impact_velocity_m_s"] - 1) * 100 < TARGETS["U_err_pct"]
+    assert abs(s["spreading_max_mm"] / truth["spreading_max_mm"] - 1) * 100 < TARGETS["spreading_max_err_pct"]
+    assert s["final_state"] == truth["final_state"]
+    assert abs(s["strip_stretch_max"]) < 0.01
+    assert s["strip_rest_angle_deg"] == pytest.approx(degrees, abs=0.05)

@@ -403,3 +403,29 @@ def test_lost_end_nodes_counts_only_unmeasured_dry_nodes_on_the_background():
     st.measured = np.arange(41) > 30
     assert lost_end_nodes(F, st, dry, tip=1) == (0, 11)   # nodes 20..30
     assert lost_end_nodes(F, st, np.arange(41) < 25, tip=1) == (0, 5)   # nodes 20..24
+
+
+@pytest.mark.parametrize("degrees", [-3.0, 1.0, 4.0])
+def test_rest_detection_of_a_tilted_strip(degrees):
+    """The first frame of a synthetic recording seen by a tilted camera (rotated about the image
+    centre): both ends within 0.3 px of the rotated truth and the length within 0.3 px of L (a search
+    along the row the strip was first found on had kept only the part of it within 4 px of that row:
+    180 of 300 px at 1 degree)."""
+    import cv2
+
+    from pipeline.bench.track import grid_point
+    from pipeline.synth import render_frames
+    from pipeline.synth.render import Renderer
+
+    sc, op = grid_point("backlit", "fold-open")
+    f0 = next(iter(render_frames(sc, op, seed=3)))
+    h, w = f0.shape
+    M = cv2.getRotationMatrix2D(((w - 1) / 2, (h - 1) / 2), degrees, 1.0)
+    r0 = cv2.warpAffine(f0.astype(np.float32), M, (w, h), flags=cv2.INTER_LINEAR,
+                        borderMode=cv2.BORDER_REPLICATE).astype(f0.dtype)
+    st = measure_rest(make_normalizer(r0, op.full_scale)(r0))
+    ends = Renderer(sc, op, 3).to_px(np.array([[0.0, 0.0], [sc.strip_length_mm, 0.0]])) @ M[:, :2].T + M[:, 2]
+    assert st is not None
+    assert np.hypot(*(st.nodes[0] - ends[0])) < 0.3
+    assert np.hypot(*(st.nodes[-1] - ends[1])) < 0.3
+    assert abs(st.length - sc.strip_length_mm / sc.mm_per_px) < 0.3

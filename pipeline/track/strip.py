@@ -544,17 +544,57 @@ def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
     grp = cand[: int(np.argmax(np.diff(np.r_[cand, cand[-1] + 10]) > 2)) + 1]
     peaks = [r for r in grp if rowscore[r] >= rowscore[max(r - 1, 0)] and rowscore[r] >= rowscore[min(r + 1, h - 1)]]
     y_guess = float(peaks[0] if peaks else grp[np.argmax(rowscore[grp])])
+    # a camera tilted by a degree or two tilts the strip: over 300 px it leaves the row it was
+    # found on by several px, out of the edge search there, and the run of columns where it is
+    # found stops short of its end (1 degree: 180 of 300 px).  The edges are searched again
+    # along the line fitted to the first pass's centres
+    line = (0.0, y_guess)
+    found = None
+    for _pass in range(4):
+        again = _rest_along_line(f, line, min_fraction, thickness_hint)
+        if again is None:
+            if found is None:
+                return None
+            break
+        if found is not None and again[6] - again[5] <= found[6] - found[5]:
+            break   # the run no longer grows
+        found = again
+        a, b = found[0], found[1]
+        if max(abs(b - line[1]), abs((a - line[0]) * (w - 1) + b - line[1])) < 0.5:
+            break   # along the line searched (within 0.5 px across the image): level, or the tilt found
+        line = (a, b)
+    a, b, thick, level, thick_clean, c0, c1 = found
+    # sub-pixel ends along the row
+    xl = _end_along_row(f, c0, a, b, level, -1)
+    xr = _end_along_row(f, c1, a, b, level, +1)
+    m = max(8, int(round(xr - xl)) + 1)
+    xs = np.linspace(xl, xr, m)
+    nodes = np.column_stack([xs, a * xs + b])
+    return StripState(nodes=nodes, thickness=thick, level=level, length=float(arc_length(nodes)[-1]),
+                      thickness_clean=thick_clean)
+
+
+def _rest_along_line(f: np.ndarray, line: tuple[float, float], min_fraction: float,
+                     thickness_hint: float | None):
+    """One pass of :func:`measure_rest`: the strip's edges searched along the normals of the line
+    ``y = a x + b`` (px); (a, b, thickness, level, thickness_clean, c0, c1) of the line fitted to the
+    centres found and the run of columns c0..c1 where the strip is present, or None."""
+    h, w = f.shape
+    a0, b0 = line
+    nq = 1.0 / np.hypot(1.0, a0)       # the normal's vertical component (upwards)
     half_guess = 1.5
     xs = np.arange(w, dtype=float)
-    nodes = np.column_stack([xs, np.full(w, y_guess)])
-    normals = np.tile([0.0, -1.0], (w, 1))
+    yl = a0 * xs + b0
+    nodes = np.column_stack([xs, yl])
+    normals = np.tile([a0 * nq, -nq], (w, 1))
     top, bot, core, out_t, out_b = edges_along_normals(f, nodes, normals, half_guess, None, 4.0,
                                                       min_contrast=0.1)
     if thickness_hint is not None and np.isfinite(top).mean() > min_fraction:
         # the darkest row may lie in a shiny support's reflection, under the strip:
         # search again h/2 below the upper edge found
-        y_guess = float(np.nanmedian(y_guess - top)) + 0.5 * float(thickness_hint)
-        nodes = np.column_stack([xs, np.full(w, y_guess)])
+        b0 = b0 + float(np.nanmedian(-top * nq)) + 0.5 * float(thickness_hint)
+        yl = a0 * xs + b0
+        nodes = np.column_stack([xs, yl])
         top, bot, core, out_t, out_b = edges_along_normals(f, nodes, normals, half_guess, None, 4.0,
                                                           min_contrast=0.1)
     # the line: darker than what lies on both sides of it
@@ -571,7 +611,7 @@ def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
         if topok.sum() < min_fraction * w:
             return None
         cols = np.nonzero(topok)[0]
-        y_top = y_guess - top[cols]
+        y_top = yl[cols] - top[cols] * nq
         depth = np.arange(0.0, 30.0, 0.25)
         prof = sample(f, np.repeat(cols[:, None].astype(float), depth.size, 1), y_top[:, None] + depth[None, :],
                       fill=0.0)
@@ -601,7 +641,7 @@ def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
         bot = np.where(topok, top - thick, np.nan)
         both = topok
     level = float(np.median(core[both]))
-    cy = np.where(both, y_guess - 0.5 * (top + bot), np.nan)
+    cy = np.where(both, yl - 0.5 * (top + bot) * nq, np.nan)
     # the strip's extent: the longest run of columns where the line is present
     # (gaps of a few noisy columns closed)
     present = median_filter(present.astype(np.uint8), size=9, mode="nearest") > 0
@@ -626,14 +666,7 @@ def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
             a, b = np.polyfit(sel.astype(float), cy[sel], 1)
     else:
         a, b = 0.0, yline
-    # sub-pixel ends along the row
-    xl = _end_along_row(f, c0, a, b, level, -1)
-    xr = _end_along_row(f, c1, a, b, level, +1)
-    m = max(8, int(round(xr - xl)) + 1)
-    xs = np.linspace(xl, xr, m)
-    nodes = np.column_stack([xs, a * xs + b])
-    return StripState(nodes=nodes, thickness=thick, level=level, length=float(arc_length(nodes)[-1]),
-                      thickness_clean=thick_clean)
+    return a, b, thick, level, thick_clean, c0, c1
 
 
 def _end_along_row(f: np.ndarray, c: int, a: float, b: float, level: float, direction: int) -> float:
@@ -975,6 +1008,13 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         # the strip's axis observed next to them, so that the end is searched along the strip
         if capped is not None and capped.any():
             nodes = _tips_on_axis(nodes, paired, tip, nfit, capped)
+        if floor is not None:
+            # an end lying on the support: its tip nodes (no profile of their own) on the axis of the
+            # strip seen resting next to them.  The support only stops the strip from below, so the
+            # tip's noise, clipped there, walks it upwards frame after frame (a tilted camera: the tip
+            # 2 px up and 4 px short after 30 frames)
+            resting = paired & (floor[0] * nodes[:, 0] + floor[1] - nodes[:, 1] < FLOOR_SNAP_PX + 0.5)
+            nodes = _tips_on_axis(nodes, resting, tip, nfit)
         # an end touching another part of the strip (closing arms' tips meeting): its tip nodes, with
         # no profile of their own, follow the axis of the arm seen next to them (its own edges, or its
         # outer edge where it lies against the other arm) instead of bending over the other arm

@@ -710,6 +710,9 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
         "strip_stretch_median": stretch_med,
         "strip_stretch_max": stretch_max,
         "strip_inferred_max": inf_max,
+        # the strip at rest against the image rows (a tilted camera or support), positive when its
+        # right end is higher; the drop's fall (the fitted trajectory) is what gives gravity's direction
+        "strip_rest_angle_deg": float(np.degrees(np.arctan(-a_line))),
         "encapsulation_angle_deg": angle,
         "polarity": "bright-on-dark" if norm.invert else "dark-on-bright",
     }
