@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from numba import njit
 from scipy.ndimage import gaussian_filter1d, median_filter
@@ -535,20 +536,24 @@ def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
     strong = colmax > 0.25
     if strong.mean() < min_fraction:
         return None
-    rowscore = np.percentile(np.where(strong[None, :], f, 0), 100 * (1 - 0.35 * strong.mean()), axis=1)
-    best = float(rowscore.max())
-    if best < 0.25:
+    # the strip's tilt in the image (a tilted camera): the shear of the rows under which the
+    # upper-most strong band is darkest along its whole length
+    xc = 0.5 * (w - 1)
+    best_guess = None
+    for slope in np.tan(np.deg2rad(np.arange(-REST_TILT_MAX_DEG, REST_TILT_MAX_DEG + 1e-9, REST_TILT_STEP_DEG))):
+        g = f if slope == 0.0 else cv2.warpAffine(
+            f, np.array([[1.0, 0.0, 0.0], [slope, 1.0, -slope * xc]]), (w, h),
+            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+        y_row = _upper_band_row(g, strong, h)
+        if y_row is None:
+            continue
+        if best_guess is None or y_row[1] > best_guess[2] + 1e-6 or \
+                (abs(y_row[1] - best_guess[2]) <= 1e-6 and abs(slope) < abs(best_guess[0])):
+            best_guess = (float(slope), y_row[0], y_row[1])
+    if best_guess is None:
         return None
-    # the upper-most strong band (a shiny support mirrors the strip just below it)
-    cand = np.nonzero(rowscore > 0.7 * best)[0]
-    grp = cand[: int(np.argmax(np.diff(np.r_[cand, cand[-1] + 10]) > 2)) + 1]
-    peaks = [r for r in grp if rowscore[r] >= rowscore[max(r - 1, 0)] and rowscore[r] >= rowscore[min(r + 1, h - 1)]]
-    y_guess = float(peaks[0] if peaks else grp[np.argmax(rowscore[grp])])
-    # a camera tilted by a degree or two tilts the strip: over 300 px it leaves the row it was
-    # found on by several px, out of the edge search there, and the run of columns where it is
-    # found stops short of its end (1 degree: 180 of 300 px).  The edges are searched again
-    # along the line fitted to the first pass's centres
-    line = (0.0, y_guess)
+    slope, y_guess, _ = best_guess
+    line = (slope, y_guess - slope * xc)
     found = None
     for _pass in range(4):
         again = _rest_along_line(f, line, min_fraction, thickness_hint)
@@ -572,6 +577,21 @@ def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
     nodes = np.column_stack([xs, a * xs + b])
     return StripState(nodes=nodes, thickness=thick, level=level, length=float(arc_length(nodes)[-1]),
                       thickness_clean=thick_clean)
+
+
+def _upper_band_row(f: np.ndarray, strong: np.ndarray, h: int) -> tuple[float, float] | None:
+    """(row, score) of the upper-most strong row band of a feature map (the strip at rest; a shiny
+    support mirrors it just below): rows scored by a high percentile of their level over the strong
+    columns, or None."""
+    rowscore = np.percentile(np.where(strong[None, :], f, 0), 100 * (1 - 0.35 * strong.mean()), axis=1)
+    best = float(rowscore.max())
+    if best < 0.25:
+        return None
+    cand = np.nonzero(rowscore > 0.7 * best)[0]
+    grp = cand[: int(np.argmax(np.diff(np.r_[cand, cand[-1] + 10]) > 2)) + 1]
+    peaks = [r for r in grp if rowscore[r] >= rowscore[max(r - 1, 0)] and rowscore[r] >= rowscore[min(r + 1, h - 1)]]
+    r = int(peaks[0] if peaks else grp[np.argmax(rowscore[grp])])
+    return float(r), float(rowscore[r])
 
 
 def _rest_along_line(f: np.ndarray, line: tuple[float, float], min_fraction: float,
@@ -1081,6 +1101,10 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
                       hidden_nodes=_hidden_beyond(hidden_dry, s_nodes, wet),
                       measured=measured)
 
+
+#: the tilt of the strip at rest searched for (degrees either way) and its step
+REST_TILT_MAX_DEG = 6.0
+REST_TILT_STEP_DEG = 0.5
 
 #: a node whose own feature level is below this fraction of the strip's lies in the air (off the strip)
 AIR_LEVEL = 0.3
