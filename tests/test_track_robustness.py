@@ -167,16 +167,21 @@ def _tilted(condition, preset, degrees, seed=3):
     return res, worst, truth_summary(sc, tf, op)
 
 
-@pytest.mark.parametrize("preset, degrees", [("flat", -2.0), ("fold-open", 3.0)])
-def test_tilted_camera(preset, degrees):
+@pytest.mark.parametrize("condition, preset, degrees", [("backlit", "flat", -2.0), ("backlit", "fold-open", 3.0),
+                                                       ("frontlit", "fold-open", -3.0),
+                                                       ("reflective support", "fold-open", 2.0)])
+def test_tilted_camera(condition, preset, degrees):
     """A camera tilted by 2-3 degrees (the strip at rest 10-16 px higher at one end than the other):
     the rest detection follows the strip along the line fitted to a first pass (it had found only the
     180 px of the 300 px strip lying within its search of the row it started from, and the whole
     recording was lost: 16-32 px worst frame at 1-3 degrees), and a resting end's tip follows the
     axis of the strip next to it (the support stops the strip only from below: the tip's noise,
-    clipped there, walked it 2 px up, 0.99 px worst frame at -2 degrees).  Centreline within 0.5 px RMS
-    of the rotated truth in every frame, in the image's axes; R, U, impact and the state as untilted."""
-    res, worst, truth = _tilted("backlit", preset, degrees)
+    clipped there, walked it 2 px up, 0.99 px worst frame at -2 degrees).  The tilt itself is found
+    first, as the shear of the rows under which the strip's band is darkest (front light, no support
+    and a shiny support tilted by 3 degrees were not found at all, or lost: 80-110 px).  Centreline
+    within 0.5 px RMS of the rotated truth in every frame, in the image's axes; R, U, impact and the
+    state as untilted; the summary's strip_rest_angle_deg is the tilt."""
+    res, worst, truth = _tilted(condition, preset, degrees)
     s = res.summary
     assert worst < TARGETS["centerline_worst_rms_px"], worst
     assert abs(s["drop_radius_mm"] / truth["drop_radius_mm"] - 1) * 100 < TARGETS["R_err_pct"]
