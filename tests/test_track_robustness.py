@@ -190,3 +190,20 @@ def test_tilted_camera(condition, preset, degrees):
     assert s["final_state"] == truth["final_state"]
     assert abs(s["strip_stretch_max"]) < 0.01
     assert s["strip_rest_angle_deg"] == pytest.approx(degrees, abs=0.05)
+
+
+def test_strip_paler_than_its_support_is_a_clear_error():
+    """A translucent strip (grey level 0.5 of the range against a 0.8 background) on a support darker
+    than it: the rest detection takes the support's top for the upper-most band and finds no line
+    darker than what lies on both sides.  A MeasurementError naming the frame, not a traceback (it was
+    a ValueError from an empty run of columns)."""
+    from pipeline.errors import MeasurementError
+    from pipeline.synth import Optics, render_frames
+    from pipeline.track import track_frames
+
+    sc, _ = grid_point("backlit", "flat")
+    op = Optics(noise=0.02, strip_level=0.5)
+    frames = list(render_frames(sc, op, seed=3))
+    with pytest.raises(MeasurementError, match="no strip found in frame 0"):
+        track_frames(frames, fps=sc.fps, strip_length_mm=sc.strip_length_mm, mm_per_px=sc.mm_per_px,
+                     full_scale=op.full_scale)

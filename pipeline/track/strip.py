@@ -667,6 +667,8 @@ def _rest_along_line(f: np.ndarray, line: tuple[float, float], min_fraction: flo
     present = median_filter(present.astype(np.uint8), size=9, mode="nearest") > 0
     runs = np.diff(np.concatenate([[0], present.astype(int), [0]]))
     starts, ends = np.nonzero(runs == 1)[0], np.nonzero(runs == -1)[0]
+    if starts.size == 0:
+        return None   # no column shows a line darker than the background above it
     longest = int(np.argmax(ends - starts))
     c0, c1 = starts[longest], ends[longest] - 1
     if (c1 - c0 + 1) < min_fraction * w:
