@@ -1463,9 +1463,9 @@ def reacquire_end(feature: np.ndarray, nodes: np.ndarray, side: int, pivot: int,
 
 
 def lost_end_nodes(feature: np.ndarray, st: StripState, dry: np.ndarray, tip: int) -> tuple[int, int]:
-    """Interior dry nodes of each half of the chain with no edge of their own this frame and lying on
-    the background (below half the strip's level: off the strip and off the drop), the tip nodes
-    left out."""
+    """Nodes of ``dry`` in each half of the chain (first half, second half) with no edge of their own
+    this frame and lying on the background (below half the strip's level: off the strip and off the
+    drop), the ``tip`` nodes at either end left out."""
     nodes = st.nodes
     m = nodes.shape[0]
     v = sample(feature, nodes[:, 0], nodes[:, 1], fill=0.0)

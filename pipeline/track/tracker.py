@@ -741,9 +741,13 @@ def _track_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None
     spacing = new.length / max(m - 1, 1)
     tip = max(1, int(np.ceil(new.thickness / spacing)))
     sides = ((s_nodes < wet[0] - 2.0 - MENISCUS_PX), (s_nodes > wet[1] + 2.0 + MENISCUS_PX))
-    lost = lost_end_nodes(F, new, sides[0] | sides[1], tip)
+
+    def lost(st, side):   # the lost nodes of one dry end (beyond its contact line)
+        return sum(lost_end_nodes(F, st, sides[side], tip))
+
     for side in (0, 1):
-        if lost[side] < LOST_END_NODES or not sides[side].any():
+        n_lost = lost(new, side)
+        if n_lost < LOST_END_NODES or not sides[side].any():
             continue
         pivot = int(np.argmin(np.abs(s_nodes - wet[side])))
         turned = reacquire_end(F, new.nodes, side, pivot, new.level, 0.5 * new.thickness,
@@ -754,10 +758,8 @@ def _track_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None
                           rest_length=new.rest_length)
         alt = update_strip(F, pred, s.search_px, s.strip_iterations, s.smooth_nodes, wet=wet, floor=floor,
                            noise=noise, previous=turned)
-        if lost_end_nodes(F, alt, sides[0] | sides[1], tip)[side] <= 0.5 * lost[side] \
-                and alt.observed >= new.observed - 0.05:
+        if lost(alt, side) <= 0.5 * n_lost and alt.observed >= new.observed - 0.05:
             new = alt
-            lost = lost_end_nodes(F, new, sides[0] | sides[1], tip)
     return new
 
 
