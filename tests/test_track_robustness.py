@@ -207,3 +207,19 @@ def test_strip_paler_than_its_support_is_a_clear_error():
     with pytest.raises(MeasurementError, match="no strip found in frame 0"):
         track_frames(frames, fps=sc.fps, strip_length_mm=sc.strip_length_mm, mm_per_px=sc.mm_per_px,
                      full_scale=op.full_scale)
+
+
+@pytest.mark.parametrize("preset", ["flat", "fold-open", "fold-encapsulated"])
+def test_strip_on_a_black_support(preset):
+    """A black support (0.05 of the range against the strip's 0.12 and the background's 0.8): strip
+    and support are one dark band from the strip's top down, darkest in the support.  With the
+    strip's thickness known, the strip at rest is the band's top h (the darkest row, the support's,
+    had been taken for it, and no strip was found: MeasurementError); every target is then met.
+    (At 0.03 the open fold comes to 0.58 px worst frame; the closing arms miss at both, docs/track.)"""
+    import pipeline.bench.track as B
+    B.GRID_CONDITIONS.setdefault("black support", ({}, dict(support_level=0.05)))
+    r = track_grid_point("black support", preset)
+    assert "error" not in r, r.get("error")
+    for key, limit in TARGETS.items():
+        assert abs(r[key]) < limit, f"{key} = {r[key]:.3g} (target {limit})"
+    assert r["contact_missing"] == 0 and r["final_state_ok"]

@@ -544,7 +544,7 @@ def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
         g = f if slope == 0.0 else cv2.warpAffine(
             f, np.array([[1.0, 0.0, 0.0], [slope, 1.0, -slope * xc]]), (w, h),
             flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
-        y_row = _upper_band_row(g, strong, h)
+        y_row = _upper_band_row(g, strong, h, thickness_hint)
         if y_row is None:
             continue
         if best_guess is None or y_row[1] > best_guess[2] + 1e-6 or \
@@ -579,16 +579,24 @@ def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
                       thickness_clean=thick_clean)
 
 
-def _upper_band_row(f: np.ndarray, strong: np.ndarray, h: int) -> tuple[float, float] | None:
+def _upper_band_row(f: np.ndarray, strong: np.ndarray, h: int, thickness_hint: float | None = None
+                    ) -> tuple[float, float] | None:
     """(row, score) of the upper-most strong row band of a feature map (the strip at rest; a shiny
     support mirrors it just below): rows scored by a high percentile of their level over the strong
-    columns, or None."""
+    columns, or None.  With the strip's thickness known, a band more than 3 thicknesses deep and
+    darkest more than 2 thicknesses below its top (a strip lying on a support darker than it: one
+    dark band from the strip's top down, the support's part the darker) gives the row half a
+    thickness below its top."""
     rowscore = np.percentile(np.where(strong[None, :], f, 0), 100 * (1 - 0.35 * strong.mean()), axis=1)
     best = float(rowscore.max())
     if best < 0.25:
         return None
     cand = np.nonzero(rowscore > 0.7 * best)[0]
     grp = cand[: int(np.argmax(np.diff(np.r_[cand, cand[-1] + 10]) > 2)) + 1]
+    if thickness_hint is not None and grp[-1] - grp[0] + 1 > 3.0 * thickness_hint \
+            and int(np.argmax(rowscore[grp])) > 2.0 * thickness_hint:
+        r = int(round(grp[0] + 0.5 * thickness_hint))
+        return float(r), float(rowscore[grp[0]:r + 1].min())
     peaks = [r for r in grp if rowscore[r] >= rowscore[max(r - 1, 0)] and rowscore[r] >= rowscore[min(r + 1, h - 1)]]
     r = int(peaks[0] if peaks else grp[np.argmax(rowscore[grp])])
     return float(r), float(rowscore[r])
