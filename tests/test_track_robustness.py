@@ -223,3 +223,19 @@ def test_strip_on_a_black_support(preset):
     for key, limit in TARGETS.items():
         assert abs(r[key]) < limit, f"{key} = {r[key]:.3g} (target {limit})"
     assert r["contact_missing"] == 0 and r["final_state_ok"]
+
+
+@pytest.mark.parametrize("name, optics", [("noise 6 %", dict(noise=0.06)),
+                                          ("dim background 0.3", dict(background_level=0.3))])
+def test_noisy_and_dim_recordings(name, optics):
+    """Noise of 6 % of the range, or a dim recording (background at 0.3 of the range, noise 2 %: 6.7 %
+    of the background in the feature map): the background's per-pixel spread reached the rough drop
+    threshold's significance limit, and no drop was found in any frame (MeasurementError).  The rough
+    position is taken on the feature map smoothed over ~2 px (ROUGH_SMOOTH_PX): every target met."""
+    import pipeline.bench.track as B
+    B.GRID_CONDITIONS.setdefault(name, ({}, optics))
+    r = track_grid_point(name, "fold-open")
+    assert "error" not in r, r.get("error")
+    for key, limit in TARGETS.items():
+        assert abs(r[key]) < limit, f"{key} = {r[key]:.3g} (target {limit})"
+    assert r["contact_missing"] == 0 and r["final_state_ok"]

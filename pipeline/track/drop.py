@@ -152,6 +152,10 @@ def fit_circle_robust(x: np.ndarray, y: np.ndarray, outlier_sigma: float = 3.0,
     return c[0], c[1], c[2], keep
 
 
+#: smoothing (Gaussian sigma, px) of the feature map for the rough drop position
+ROUGH_SMOOTH_PX = 2.0
+
+
 def rough_drop(feature: np.ndarray, allowed: np.ndarray, min_radius_px: float = 4.0,
                level: float = 0.5) -> tuple[float, float, float] | None:
     """Rough drop position: the largest compact blob of the feature map.
@@ -171,6 +175,9 @@ def rough_drop(feature: np.ndarray, allowed: np.ndarray, min_radius_px: float = 
     -------
     (x, y, r) rough centre and radius in px, or None when no blob qualifies.
     """
+    # smoothed over ~2 px: the rough position needs no detail, and a noisy recording (6 % of the range,
+    # or 2 % on a dim background) spreads the per-pixel levels of the background up to the threshold
+    feature = cv2.GaussianBlur(feature, (0, 0), ROUGH_SMOOTH_PX)
     vals = feature[allowed]
     if vals.size == 0:
         return None
