@@ -210,14 +210,14 @@ def test_strip_paler_than_its_support_is_a_clear_error():
 
 
 @pytest.mark.parametrize("preset", ["flat", "fold-open", "fold-encapsulated"])
-def test_strip_on_a_black_support(preset):
+def test_strip_on_a_black_support(preset, monkeypatch):
     """A black support (0.05 of the range against the strip's 0.12 and the background's 0.8): strip
     and support are one dark band from the strip's top down, darkest in the support.  With the
     strip's thickness known, the strip at rest is the band's top h (the darkest row, the support's,
     had been taken for it, and no strip was found: MeasurementError); every target is then met.
     (At 0.03 the open fold comes to 0.58 px worst frame; the closing arms miss at both, docs/track.)"""
     import pipeline.bench.track as B
-    B.GRID_CONDITIONS.setdefault("black support", ({}, dict(support_level=0.05)))
+    monkeypatch.setitem(B.GRID_CONDITIONS, "black support", ({}, dict(support_level=0.05)))
     r = track_grid_point("black support", preset)
     assert "error" not in r, r.get("error")
     for key, limit in TARGETS.items():
@@ -227,13 +227,13 @@ def test_strip_on_a_black_support(preset):
 
 @pytest.mark.parametrize("name, optics", [("noise 6 %", dict(noise=0.06)),
                                           ("dim background 0.3", dict(background_level=0.3))])
-def test_noisy_and_dim_recordings(name, optics):
+def test_noisy_and_dim_recordings(name, optics, monkeypatch):
     """Noise of 6 % of the range, or a dim recording (background at 0.3 of the range, noise 2 %: 6.7 %
     of the background in the feature map): the background's per-pixel spread reached the rough drop
     threshold's significance limit, and no drop was found in any frame (MeasurementError).  The rough
     position is taken on the feature map smoothed over ~2 px (ROUGH_SMOOTH_PX): every target met."""
     import pipeline.bench.track as B
-    B.GRID_CONDITIONS.setdefault(name, ({}, optics))
+    monkeypatch.setitem(B.GRID_CONDITIONS, name, ({}, optics))
     r = track_grid_point(name, "fold-open")
     assert "error" not in r, r.get("error")
     for key, limit in TARGETS.items():

@@ -454,16 +454,13 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
         # ends, hidden inside the ball, placed there by inference (continuity), across the rays.
         # Rays again, from the mouth of the wet zone (beyond the chord between the last contact
         # lines) as well, past the inferred dry nodes (guesses, not the strip seen)
-        seeds = [seed]
+        past = None if measured is None else strip_band((h, w), nodes, inc & ~(dry & ~measured), half)
         mouth = mouth_seed(feature, nodes, face, s_all, prev, level)
-        if mouth is not None:
-            seeds.append(mouth)
-        band2 = band if measured is None else strip_band((h, w), nodes, inc & ~(dry & ~measured), half)
-        for sd in seeds:
-            for bd in ((band, band2) if sd is not seed else (band2,)):
-                pts_m = outline_rays(feature, sd, radius, level, bd, reach=reach)
-                if pts_m.shape[0] > pts.shape[0]:
-                    pts, seed = pts_m, sd
+        trials = [(seed, past), (mouth, band), (mouth, past)]
+        for sd, bd in [(sd, bd) for sd, bd in trials if sd is not None and bd is not None]:
+            pts_m = outline_rays(feature, sd, radius, level, bd, reach=reach)
+            if pts_m.shape[0] > pts.shape[0]:
+                pts, seed = pts_m, sd
     circle = None
     centroid = None
     result = None
