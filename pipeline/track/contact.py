@@ -23,7 +23,7 @@ from numba import njit
 from scipy.spatial import cKDTree
 
 from pipeline.track.drop import fit_circle_robust
-from pipeline.track.image import sample
+from pipeline.track.image import bilinear_at, sample
 from pipeline.track.strip import MENISCUS_PX, arc_length, tangents_normals
 
 
@@ -101,62 +101,63 @@ def outline_rays(feature: np.ndarray, seed: tuple[float, float], radius: float, 
     -------
     ndarray, shape (n, 2): (x, y) px.
     """
-    h, w = feature.shape
     ang = np.linspace(0, 2 * np.pi, n_rays, endpoint=False)
     r_out = 1.9 * radius + 3 if reach is None else max(float(reach), 1.9 * radius + 3)
     radii = np.arange(0.3 * radius, r_out, step)
-    px = seed[0] + np.cos(ang)[:, None] * radii[None, :]
-    py = seed[1] + np.sin(ang)[:, None] * radii[None, :]
-    prof = sample(feature, px, py, fill=0.0)
-    if from_outside:
-        # the kernel finds falls through the level going outwards: a rise is a fall of the negated profile
-        prof = -prof
-        level = -level
-    r = _rays_kernel(prof, px, py, band, float(level), radii, float(step), int(np.ceil(clearance / step)))
+    # the kernel finds falls through the level going outwards; from outside, a rise is a fall of
+    # the negated profile
+    r = _rays_kernel(feature, float(seed[0]), float(seed[1]), np.cos(ang), np.sin(ang), band, float(level),
+                     radii, float(step), int(np.ceil(clearance / step)), -1.0 if from_outside else 1.0)
     ok = np.isfinite(r)
     a = ang[ok]
     return np.column_stack([seed[0] + np.cos(a) * r[ok], seed[1] + np.sin(a) * r[ok]])
 
 
 @njit(cache=True)
-def _rays_kernel(prof, px, py, band, level, radii, step, clear_i):
+def _rays_kernel(feature, sx, sy, cos_a, sin_a, band, level, radii, step, clear_i, sign):
     """Outermost edge on each ray before it meets the strip band (see :func:`outline_rays`).
 
-    A ray that leaves the image anywhere along its length is dropped.
-    Returns the edge's distance from the seed per ray, NaN where none.
+    Each ray is sampled (bilinear, ``sign`` times the feature) only up to
+    where it meets the band.  A ray that leaves the image anywhere along its
+    length is dropped.  Returns the edge's distance from the seed per ray,
+    NaN where none.
     """
-    n, k = prof.shape
+    n = cos_a.size
+    k = radii.size
     h, w = band.shape
     out = np.full(n, np.nan)
+    prof = np.empty(k)
+    lvl = sign * level
     for i in range(n):
-        jb = k
-        clipped = False
-        for j in range(k):
-            x, y = px[i, j], py[i, j]
-            if x < 0 or x > w - 1 or y < 0 or y > h - 1:
-                clipped = True
-                break
-            if jb == k:
-                ix = min(max(int(np.floor(x + 0.5)), 0), w - 1)
-                iy = min(max(int(np.floor(y + 0.5)), 0), h - 1)
-                if band[iy, ix] > 0:
-                    jb = j
-        if clipped:
+        # the image is convex: the ray lies inside it when both its ends do
+        x_a, y_a = sx + cos_a[i] * radii[0], sy + sin_a[i] * radii[0]
+        x_b, y_b = sx + cos_a[i] * radii[k - 1], sy + sin_a[i] * radii[k - 1]
+        if min(x_a, x_b) < 0 or max(x_a, x_b) > w - 1 or min(y_a, y_b) < 0 or max(y_a, y_b) > h - 1:
             continue
+        jb = k
+        for j in range(k):
+            x = sx + cos_a[i] * radii[j]
+            y = sy + sin_a[i] * radii[j]
+            prof[j] = sign * bilinear_at(feature, x, y, np.float32(0.0))
+            ix = min(max(int(np.floor(x + 0.5)), 0), w - 1)
+            iy = min(max(int(np.floor(y + 0.5)), 0), h - 1)
+            if band[iy, ix] > 0:
+                jb = j
+                break
         # transitions j -> j + 1 from at/above the level to below it, j < jb - clear_i, outermost first
         jmax = min(jb - clear_i - 1, k - 2)
-        if jmax < 0 or prof[i, jmax + 1] >= level:
+        if jmax < 0 or prof[jmax + 1] >= lvl:
             # dark where the ray meets the strip (or ends): it never leaves the liquid into the air
             # before the strip (a strip in front of the drop, the wet zone); a fall further in is
             # the bright refraction spot's rim, not the outline
             continue
         for j in range(jmax, -1, -1):
-            if prof[i, j] >= level and prof[i, j + 1] < level:
-                p0, p1 = prof[i, j], prof[i, j + 1]
+            if prof[j] >= lvl and prof[j + 1] < lvl:
+                p0, p1 = prof[j], prof[j + 1]
                 den = p0 - p1
                 if abs(den) < 1e-9:
                     den = 1e-9
-                f = min(max((p0 - level) / den, 0.0), 1.0)
+                f = min(max((p0 - lvl) / den, 0.0), 1.0)
                 out[i] = radii[j] + f * step
                 break
     return out

@@ -132,24 +132,86 @@ def fit_circle_robust(x: np.ndarray, y: np.ndarray, outlier_sigma: float = 3.0,
                       rounds: int = 3) -> tuple[float, float, float, np.ndarray]:
     """Algebraic + geometric circle fit with iterative outlier rejection.
 
+    Points whose residual lies more than ``outlier_sigma`` robust sigmas
+    (1.4826 MAD, at least 0.05 px) from the median residual are dropped and
+    the circle refitted, up to ``rounds`` times (fewer when the set stops
+    changing; never below 6 points).  Compiled (it runs several times a frame).
+
     Returns
     -------
     (xc, yc, r, keep) with keep a boolean mask of the points used.
     """
-    keep = np.ones(x.size, bool)
-    c = fit_circle_algebraic(x, y)
-    c = fit_circle_geometric(x, y, c)
+    xc, yc, r, keep = _robust_circle(np.ascontiguousarray(x, dtype=np.float64),
+                                     np.ascontiguousarray(y, dtype=np.float64),
+                                     float(outlier_sigma), int(rounds))
+    return float(xc), float(yc), float(r), keep
+
+
+@njit(cache=True)
+def _kasa(x, y):
+    """Kasa algebraic circle fit (as :func:`fit_circle_algebraic`)."""
+    n = x.size
+    mx = x.mean()
+    my = y.mean()
+    a = np.zeros((3, 3))
+    b = np.zeros(3)
+    for i in range(n):
+        u = x[i] - mx
+        v = y[i] - my
+        z = u * u + v * v
+        a[0, 0] += u * u
+        a[0, 1] += u * v
+        a[0, 2] += u
+        a[1, 1] += v * v
+        a[1, 2] += v
+        a[2, 2] += 1.0
+        b[0] += u * z
+        b[1] += v * z
+        b[2] += z
+    a[1, 0] = a[0, 1]
+    a[2, 0] = a[0, 2]
+    a[2, 1] = a[1, 2]
+    if abs(np.linalg.det(a)) < 1e-12:
+        # degenerate (collinear points): least squares on the design matrix
+        d = np.empty((n, 3))
+        rhs = np.empty(n)
+        for i in range(n):
+            d[i, 0] = x[i] - mx
+            d[i, 1] = y[i] - my
+            d[i, 2] = 1.0
+            rhs[i] = d[i, 0] ** 2 + d[i, 1] ** 2
+        sol = np.linalg.lstsq(d, rhs)[0]
+    else:
+        sol = np.linalg.solve(a, b)
+    xc, yc = sol[0] / 2, sol[1] / 2
+    r = np.sqrt(max(sol[2] + xc * xc + yc * yc, 1e-12))
+    return xc + mx, yc + my, r
+
+
+@njit(cache=True)
+def _robust_circle(x, y, outlier_sigma, rounds):
+    n = x.size
+    keep = np.ones(n, np.bool_)
+    xc, yc, r = _kasa(x, y)
+    xc, yc, r = _gauss_newton_circle(x, y, xc, yc, r, 8)
+    r = abs(r)
+    res = np.empty(n)
     for _ in range(rounds):
-        res = np.hypot(x - c[0], y - c[1]) - c[2]
-        mad = 1.4826 * np.median(np.abs(res[keep] - np.median(res[keep])))
-        new = np.abs(res - np.median(res[keep])) <= max(outlier_sigma * mad, 0.05)
-        if new.sum() < 6 or np.array_equal(new, keep):
-            keep = new if new.sum() >= 6 else keep
+        for i in range(n):
+            res[i] = np.hypot(x[i] - xc, y[i] - yc) - r
+        med = np.median(res[keep])
+        mad = 1.4826 * np.median(np.abs(res[keep] - med))
+        new = np.abs(res - med) <= max(outlier_sigma * mad, 0.05)
+        n_new = new.sum()
+        if n_new < 6 or np.array_equal(new, keep):
+            if n_new >= 6:
+                keep = new
             break
         keep = new
-        c = fit_circle_geometric(x[keep], y[keep], c)
-    c = fit_circle_geometric(x[keep], y[keep], c)
-    return c[0], c[1], c[2], keep
+        xc, yc, r = _gauss_newton_circle(x[keep], y[keep], xc, yc, r, 8)
+        r = abs(r)
+    xc, yc, r = _gauss_newton_circle(x[keep], y[keep], xc, yc, r, 8)
+    return xc, yc, abs(r), keep
 
 
 #: smoothing (Gaussian sigma, px) of the feature map for the rough drop position

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from numba import njit
 
 
 @dataclass(frozen=True)
@@ -172,6 +173,32 @@ def sample(img: np.ndarray, x: np.ndarray, y: np.ndarray, fill: float = np.nan) 
         out = out.astype(np.float32)
         out[out < -1e29] = np.nan
     return out.reshape(shp)
+
+
+@njit(cache=True, inline="always")
+def bilinear_at(img, x, y, fill):
+    """Bilinear sample of ``img`` at (x, y) for compiled kernels; as :func:`sample`
+    (pixels outside the image count as ``fill``)."""
+    h, w = img.shape
+    if x >= 0.0 and y >= 0.0 and x < w - 1 and y < h - 1:
+        x0 = int(x)
+        y0 = int(y)
+        fx = x - x0
+        fy = y - y0
+        a = img[y0, x0] + (img[y0, x0 + 1] - img[y0, x0]) * fx
+        b = img[y0 + 1, x0] + (img[y0 + 1, x0 + 1] - img[y0 + 1, x0]) * fx
+        return a + (b - a) * fy
+    if not (x > -1.0 and x < w and y > -1.0 and y < h):
+        return fill
+    x0 = int(np.floor(x))
+    y0 = int(np.floor(y))
+    fx = x - x0
+    fy = y - y0
+    v00 = img[y0, x0] if (x0 >= 0 and y0 >= 0) else fill
+    v01 = img[y0, x0 + 1] if (x0 + 1 < w and y0 >= 0) else fill
+    v10 = img[y0 + 1, x0] if (x0 >= 0 and y0 + 1 < h) else fill
+    v11 = img[y0 + 1, x0 + 1] if (x0 + 1 < w and y0 + 1 < h) else fill
+    return (v00 * (1 - fx) + v01 * fx) * (1 - fy) + (v10 * (1 - fx) + v11 * fx) * fy
 
 
 def frame_quality(frame: np.ndarray, full_scale: float) -> tuple[bool, float]:

@@ -16,15 +16,16 @@ the known length L.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 from numba import njit
-from scipy.ndimage import gaussian_filter1d, median_filter
+from scipy.ndimage import median_filter
 from scipy.spatial import cKDTree
 
-from pipeline.track.image import sample
+from pipeline.track.image import bilinear_at, sample
 
 
 @dataclass
@@ -76,28 +77,56 @@ class StripState:
 
 def tangents_normals(nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit tangents and (upper-face) normals of a chain, each shape (M, 2)."""
-    t = np.empty_like(nodes)
-    t[1:-1] = nodes[2:] - nodes[:-2]
-    t[0] = nodes[1] - nodes[0]
-    t[-1] = nodes[-1] - nodes[-2]
-    n = np.hypot(t[:, 0], t[:, 1])
-    n = np.where(n < 1e-12, 1e-12, n)
-    t = t / n[:, None]
-    q = np.column_stack([t[:, 1], -t[:, 0]])
+    return _tangents_normals(np.ascontiguousarray(nodes, dtype=np.float64))
+
+
+@njit(cache=True)
+def _tangents_normals(nodes):
+    m = nodes.shape[0]
+    t = np.empty((m, 2))
+    q = np.empty((m, 2))
+    for i in range(m):
+        a = i - 1 if i > 0 else 0
+        b = i + 1 if i < m - 1 else m - 1
+        tx = nodes[b, 0] - nodes[a, 0]
+        ty = nodes[b, 1] - nodes[a, 1]
+        n = np.hypot(tx, ty)
+        if n < 1e-12:
+            n = 1e-12
+        t[i, 0] = tx / n
+        t[i, 1] = ty / n
+        q[i, 0] = t[i, 1]
+        q[i, 1] = -t[i, 0]
     return t, q
 
 
 def arc_length(nodes: np.ndarray) -> np.ndarray:
     """Cumulative arc length of a chain, shape (M,), px."""
-    d = np.hypot(*np.diff(nodes, axis=0).T)
-    return np.concatenate([[0.0], np.cumsum(d)])
+    return _arc_length(np.ascontiguousarray(nodes, dtype=np.float64))
+
+
+@njit(cache=True)
+def _arc_length(nodes):
+    m = nodes.shape[0]
+    s = np.zeros(m)
+    for i in range(1, m):
+        s[i] = s[i - 1] + np.hypot(nodes[i, 0] - nodes[i - 1, 0], nodes[i, 1] - nodes[i - 1, 1])
+    return s
 
 
 def resample(nodes: np.ndarray, m: int) -> np.ndarray:
     """Chain resampled to ``m`` nodes evenly spaced in arc length, shape (m, 2)."""
-    s = arc_length(nodes)
+    return _resample(np.ascontiguousarray(nodes, dtype=np.float64), int(m))
+
+
+@njit(cache=True)
+def _resample(nodes, m):
+    s = _arc_length(nodes)
     u = np.linspace(0.0, s[-1], m)
-    return np.column_stack([np.interp(u, s, nodes[:, 0]), np.interp(u, s, nodes[:, 1])])
+    out = np.empty((m, 2))
+    out[:, 0] = np.interp(u, s, nodes[:, 0])
+    out[:, 1] = np.interp(u, s, nodes[:, 1])
+    return out
 
 
 #: a profile across the strip whose peak is below this fraction of the strip's level has its
@@ -715,6 +744,31 @@ def _end_along_row(f: np.ndarray, c: int, a: float, b: float, level: float, dire
     return float(xs[i - 1] + direction * 0.25 * frac)
 
 
+@functools.lru_cache(maxsize=8)
+def _gauss_kernel(sigma: float) -> np.ndarray:
+    """Normalised Gaussian kernel of ``sigma`` (samples) truncated at 4 sigma (as scipy.ndimage's)."""
+    r = int(4.0 * sigma + 0.5)
+    k = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma) ** 2)
+    return k / k.sum()
+
+
+@njit(cache=True, error_model="numpy")
+def _weighted_smooth(x, w, kernel):
+    """Gaussian-weighted mean of ``x`` with weights ``w`` along a chain, ends held ('nearest')."""
+    m = x.size
+    r = kernel.size // 2
+    out = np.empty(m)
+    for i in range(m):
+        a = 0.0
+        b = 0.0
+        for j in range(-r, r + 1):
+            k = min(max(i + j, 0), m - 1)
+            a += kernel[j + r] * x[k] * w[k]
+            b += kernel[j + r] * w[k]
+        out[i] = a / b
+    return out
+
+
 def _median(x: np.ndarray) -> float:
     """Median of a small 1-D array (np.median's overhead is ~15 us a call; this is called per frame)."""
     v = np.sort(x)
@@ -748,49 +802,85 @@ def find_ends(feature: np.ndarray, nodes: np.ndarray, level: float, search: floa
     -------
     (ext_left, ext_right) : floats, px (negative: the end is inside the chain)
     """
-    t, _ = tangents_normals(nodes)
-    out = []
-    for k, (end, tan) in enumerate(((nodes[0], -t[0]), (nodes[-1], t[-1]))):
-        u = np.arange(-6.0, search + 6.0, step)
-        vals = sample(feature, end[0] + tan[0] * u, end[1] + tan[1] * u, fill=0.0)
-        outside = _median(vals[u > search + 3])
+    el = end_levels[0] if end_levels is not None else np.nan
+    er = end_levels[1] if end_levels is not None else np.nan
+    nodes = np.ascontiguousarray(nodes, dtype=np.float64)
+    ext = _find_ends_kernel(feature, nodes, float(level), float(search), float(step), float(el), float(er))
+    return float(ext[0]), float(ext[1])
+
+
+@njit(cache=True)
+def _find_ends_kernel(feature, nodes, level, search, step, end_level_l, end_level_r):
+    """Both ends' extensions (see :func:`find_ends`)."""
+    n_u = int(np.ceil((search + 12.0) / step))
+    u = -6.0 + np.arange(n_u) * step
+    vals = np.empty(n_u, np.float32)
+    res = np.zeros(2)
+    m = nodes.shape[0]
+    for k in range(2):
+        if k == 0:
+            ex, ey = nodes[0, 0], nodes[0, 1]
+            tx, ty = nodes[0, 0] - nodes[1, 0], nodes[0, 1] - nodes[1, 1]
+            end_lvl = end_level_l
+        else:
+            ex, ey = nodes[m - 1, 0], nodes[m - 1, 1]
+            tx, ty = nodes[m - 1, 0] - nodes[m - 2, 0], nodes[m - 1, 1] - nodes[m - 2, 1]
+            end_lvl = end_level_r
+        nt = max(np.hypot(tx, ty), 1e-12)
+        tx /= nt
+        ty /= nt
+        for j in range(n_u):
+            vals[j] = bilinear_at(feature, ex + tx * u[j], ey + ty * u[j], np.float32(0.0))
+        outside = np.median(vals[u > search + 3])
         # the line's level measured locally, a few px inside the end (blur lowers a thin
         # strip's level below the core level; a global level would put the end inside),
         # where the end stands clear against the background (not inside the drop's silhouette)
-        local = _median(vals[(u >= -6.0) & (u <= -2.5)])
-        lvl_end = level if end_levels is None or not np.isfinite(end_levels[k]) else min(level, end_levels[k])
+        local = np.median(vals[(u >= -6.0) & (u <= -2.5)])
+        lvl_end = level if not np.isfinite(end_lvl) else min(level, end_lvl)
         clear = outside < 0.3 * level and local > 0.5 * lvl_end
         lvl = local if clear else lvl_end
         mid = 0.5 * (lvl + outside)
-        inside = u <= 0
-        if not (vals[inside] > mid).any():
-            out.append(0.0)
+        start = -1
+        for j in range(n_u):
+            if u[j] <= 0 and vals[j] > mid:
+                start = j
+        if start < 0:
+            res[k] = 0.0
             continue
-        start = int(np.nonzero(inside & (vals > mid))[0][-1])
-        rest = np.nonzero(vals[start:] < mid)[0]
-        if rest.size == 0:
-            ext = float(u[-1])
+        i = -1
+        for j in range(start, n_u):
+            if vals[j] < mid:
+                i = j
+                break
+        if i < 0:
+            ext = u[n_u - 1]
         else:
-            i = start + int(rest[0])
             p0, p1 = vals[i - 1], vals[i]
             frac = (p0 - mid) / (p0 - p1) if p0 != p1 else 0.5
-            ext = float(u[i - 1] + step * frac)
+            ext = u[i - 1] + step * frac
             if clear and lvl_end < SPREAD_PEAK * level and lvl > outside:
                 # a spread end (a fast arm): its fall along the tangent is a ramp several px long
                 # (defocus, and the tip's own motion along the arm during the exposure) on a low
                 # plateau, where noise moves a single crossing most; the step of equal area
                 # over the ramp (+-4 px of the crossing) is its half-way point, from all samples
-                win = (u >= ext - 4.0) & (u <= ext + 4.0)
-                if win.sum() > 8:
-                    frac_v = np.clip((vals[win] - outside) / (lvl - outside), 0.0, 1.0)
-                    ext = float(u[win][0] - 0.5 * step + step * frac_v.sum())
+                cnt = 0
+                first = 0.0
+                acc = 0.0
+                for j in range(n_u):
+                    if u[j] >= ext - 4.0 and u[j] <= ext + 4.0:
+                        if cnt == 0:
+                            first = u[j]
+                        cnt += 1
+                        acc += min(max((vals[j] - outside) / (lvl - outside), 0.0), 1.0)
+                if cnt > 8:
+                    ext = first - 0.5 * step + step * acc
         if outside >= 0.3 * level:
             # dark beyond the end: the end stands inside the drop's silhouette, and the crossing
             # ahead is the silhouette's outline, not the strip's end (an arm in a liquid cap would
             # be drawn out along the outline): the end may be pulled in, not pushed out
             ext = min(ext, 0.0)
-        out.append(ext)
-    return out[0], out[1]
+        res[k] = ext
+    return res
 
 
 def update_strip(feature: np.ndarray, state: StripState, search: float, iterations: int = 2,
@@ -875,7 +965,7 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         spacing = state.length / max(m - 1, 1)
         tip = max(1, int(np.ceil(2 * half / spacing)))
         span = max(3, int(round(10.0 / spacing)))
-        end_levels = tuple(float(np.median(peak[sl][both[sl]])) if both[sl].any() else np.nan
+        end_levels = tuple(_median(peak[sl][both[sl]]) if both[sl].any() else np.nan
                            for sl in (slice(tip, tip + span), slice(m - tip - span, m - tip)))
         c_both = 0.5 * (top + bot)
         # a lone edge implies the centre half the expected width inside it (spread: wider than h)
@@ -1027,7 +1117,7 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             delta = np.where(okn, delta, filled)
             w = np.where(okn, w, 0.2)
         if smooth > 0:
-            delta = gaussian_filter1d(delta * w, smooth, mode="nearest") / gaussian_filter1d(w, smooth, mode="nearest")
+            delta = _weighted_smooth(delta, w, _gauss_kernel(smooth))
         nodes = nodes + delta[:, None] * q
         if wet is not None and not okn.all():
             dry = (s_nodes < wet[0] - 2.0 - MENISCUS_PX) | (s_nodes > wet[1] + 2.0 + MENISCUS_PX)
