@@ -604,16 +604,51 @@ def crossing_slope(circle: tuple[float, float, float], nodes: np.ndarray, half: 
     along the free surface over px, an arm closing tangent to the drop) is
     not located by the image at all.
     """
-    s = arc_length(nodes)
-    idx = np.flatnonzero(np.abs(s - s0) <= window)
-    if idx.size < 3:
+    return float(_crossing_slope(np.ascontiguousarray(nodes, dtype=np.float64), float(circle[0]), float(circle[1]),
+                                 float(circle[2]), float(half), float(s0), float(window)))
+
+
+@njit(cache=True)
+def _crossing_slope(nodes, cx, cy, cr, half, s0, window):
+    m = nodes.shape[0]
+    s = np.zeros(m)
+    for i in range(1, m):
+        s[i] = s[i - 1] + np.hypot(nodes[i, 0] - nodes[i - 1, 0], nodes[i, 1] - nodes[i - 1, 1])
+    n = 0
+    sx = 0.0
+    sg = 0.0
+    for i in range(m):
+        if abs(s[i] - s0) <= window:
+            n += 1
+    if n < 3:
         return np.nan
-    lo, hi = max(idx[0] - 1, 0), min(idx[-1] + 2, nodes.shape[0])   # the tangents need a neighbour
-    _, q = tangents_normals(nodes[lo:hi])
-    face = nodes[idx] + half * q[idx - lo]
-    g = np.hypot(face[:, 0] - circle[0], face[:, 1] - circle[1]) - circle[2]
-    x = s[idx] - s[idx].mean()
-    return float(np.dot(x, g - g.mean()) / np.dot(x, x))
+    xs = np.empty(n)
+    gs = np.empty(n)
+    c = 0
+    for i in range(m):
+        if abs(s[i] - s0) > window:
+            continue
+        # the wet face: the centreline offset by half along the (upper-face) normal
+        a = i - 1 if i > 0 else 0
+        b = i + 1 if i < m - 1 else m - 1
+        tx = nodes[b, 0] - nodes[a, 0]
+        ty = nodes[b, 1] - nodes[a, 1]
+        nt = max(np.hypot(tx, ty), 1e-12)
+        fx = nodes[i, 0] + half * ty / nt
+        fy = nodes[i, 1] - half * tx / nt
+        xs[c] = s[i]
+        gs[c] = np.hypot(fx - cx, fy - cy) - cr
+        sx += xs[c]
+        sg += gs[c]
+        c += 1
+    mx = sx / n
+    mg = sg / n
+    num = 0.0
+    den = 0.0
+    for i in range(n):
+        num += (xs[i] - mx) * (gs[i] - mg)
+        den += (xs[i] - mx) ** 2
+    return num / den
 
 
 def fuse_with_prediction(measured: float, predicted: float, slope: float, sigma_pred: float) -> float:

@@ -139,6 +139,19 @@ SPREAD_WEAK = 0.25
 
 
 @njit(cache=True)
+def _normal_profiles(feature, nodes, normals, u):
+    """Bilinear profiles of ``feature`` along each node's normal at offsets ``u``, shape (M, K) float32."""
+    m = nodes.shape[0]
+    k = u.size
+    prof = np.empty((m, k), np.float32)
+    for i in range(m):
+        for j in range(k):
+            prof[i, j] = bilinear_at(feature, nodes[i, 0] + normals[i, 0] * u[j], nodes[i, 1] + normals[i, 1] * u[j],
+                                     np.float32(0.0))
+    return prof
+
+
+@njit(cache=True)
 def _edges_kernel(prof, win_i, half_i, nb, reach_i, level, min_contrast, lo_i, hi_i, spread):
     """Edge search on normal profiles (see :func:`edges_along_normals`).
 
@@ -350,9 +363,8 @@ def edges_along_normals(feature: np.ndarray, nodes: np.ndarray, normals: np.ndar
     """
     nh = int(np.ceil((half + search + 4.0) / step))
     u = np.arange(-nh, nh + 1) * step
-    px = nodes[:, 0:1] + normals[:, 0:1] * u[None, :]
-    py = nodes[:, 1:2] + normals[:, 1:2] * u[None, :]
-    prof = sample(feature, px, py, fill=0.0)
+    prof = _normal_profiles(feature, np.ascontiguousarray(nodes, dtype=np.float64),
+                            np.ascontiguousarray(normals, dtype=np.float64), u)
     win_i = int(round((half + search) / step))
     lvl = -1.0 if level is None else float(level)
     lo_i = np.zeros(nodes.shape[0], np.int64)
@@ -423,9 +435,8 @@ def ridge_inside(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray, ha
         return np.empty(0)
     nh = int(np.ceil((reach + half + 2.5) / step))
     u = np.arange(-nh, nh + 1) * step
-    px = nodes[:, 0:1] + normals[:, 0:1] * u[None, :]
-    py = nodes[:, 1:2] + normals[:, 1:2] * u[None, :]
-    prof = sample(feature, px, py, fill=0.0)
+    prof = _normal_profiles(feature, np.ascontiguousarray(nodes, dtype=np.float64),
+                            np.ascontiguousarray(normals, dtype=np.float64), u)
     cs = np.arange(-reach, reach + step / 2, step)
     resp = np.empty((n, cs.size))
     n_in = 0
@@ -1222,22 +1233,44 @@ BRIDGE_MIN_NODES = 4
 def self_touching(nodes: np.ndarray, thickness: float, margin: float = 2.0) -> np.ndarray:
     """Nodes with another part of the chain within ``thickness + margin`` px: where the strip
     touches itself (parts closer than 3 thicknesses + 6 px along the chain do not count)."""
+    return _self_touching(np.ascontiguousarray(nodes, dtype=np.float64), float(thickness), float(margin))
+
+
+@njit(cache=True)
+def _self_touching(nodes, thickness, margin):
     m = nodes.shape[0]
-    d = np.diff(nodes, axis=0)
-    spacing = float(np.mean(np.hypot(d[:, 0], d[:, 1])))
+    out = np.zeros(m, np.bool_)
+    if m < 2:
+        return out
+    spacing = 0.0
+    ang = np.empty(m - 1)
+    for i in range(m - 1):
+        dx = nodes[i + 1, 0] - nodes[i, 0]
+        dy = nodes[i + 1, 1] - nodes[i, 1]
+        spacing += np.hypot(dx, dy)
+        ang[i] = np.arctan2(dy, dx)
+    spacing /= m - 1
     k = int(np.ceil((3 * thickness + 6.0) / max(spacing, 1e-9)))
     # a chain whose tangent turns by less than pi in all keeps every stretch of it longer than
     # k nodes at least cos(range/2) x its length apart: no contact possible (flat strips, open folds)
-    ang = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
-    spread = float(ang.max() - ang.min())
+    lo = hi = cur = ang[0]
+    for i in range(1, m - 1):
+        d = ang[i] - ang[i - 1]
+        d = (d + np.pi) % (2 * np.pi) - np.pi   # the turn between segments (unwrapped)
+        cur += d
+        lo = min(lo, cur)
+        hi = max(hi, cur)
+    spread = hi - lo
     if spread < np.pi and np.cos(0.5 * spread) * k * spacing > thickness + margin:
-        return np.zeros(m, bool)
-    pairs = cKDTree(nodes).query_pairs(thickness + margin, output_type="ndarray")
-    out = np.zeros(m, bool)
-    if pairs.size:
-        far = np.abs(pairs[:, 0] - pairs[:, 1]) > k
-        out[pairs[far, 0]] = True
-        out[pairs[far, 1]] = True
+        return out
+    r2 = (thickness + margin) ** 2
+    for i in range(m):
+        for j in range(i + k + 1, m):
+            dx = nodes[j, 0] - nodes[i, 0]
+            dy = nodes[j, 1] - nodes[i, 1]
+            if dx * dx + dy * dy <= r2:
+                out[i] = True
+                out[j] = True
     return out
 
 
