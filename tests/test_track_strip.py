@@ -429,3 +429,47 @@ def test_rest_detection_of_a_tilted_strip(degrees):
     assert np.hypot(*(st.nodes[0] - ends[0])) < 0.3
     assert np.hypot(*(st.nodes[-1] - ends[1])) < 0.3
     assert abs(st.length - sc.strip_length_mm / sc.mm_per_px) < 0.3
+
+
+def test_compiled_sampler_is_bilinear_and_matches_opencv_up_to_the_border():
+    """The compiled sampler (used inside the profile kernels) is exact on a linear image (bilinear
+    interpolation reproduces a plane), agrees with OpenCV's remap elsewhere (including points within
+    a pixel outside the image, blended with the fill value), and gives the fill value further out."""
+    from pipeline.track.image import sample
+    from pipeline.track.strip import _normal_profiles
+    rng = np.random.default_rng(4)
+    yy, xx = np.mgrid[0:40, 0:60].astype(np.float32)
+    plane = (0.01 * xx - 0.02 * yy + 0.5).astype(np.float32)
+    pts = np.column_stack([rng.uniform(0, 59, 200), rng.uniform(0, 39, 200)])
+    one = np.array([[1.0, 0.0]])
+    got = _normal_profiles(plane, pts, np.repeat(one, 200, axis=0), np.array([0.0]))[:, 0]
+    assert np.allclose(got, 0.01 * pts[:, 0] - 0.02 * pts[:, 1] + 0.5, atol=2e-6)
+    img = rng.random((40, 60)).astype(np.float32)
+    pts = np.column_stack([rng.uniform(-3, 62, 2000), rng.uniform(-3, 42, 2000)])
+    got = _normal_profiles(img, pts, np.repeat(one, 2000, axis=0), np.array([0.0]))[:, 0]
+    ref = sample(img, pts[:, 0], pts[:, 1], fill=0.0)
+    assert np.allclose(got, ref, atol=1e-4)
+    far = (pts[:, 0] <= -1) | (pts[:, 0] >= 60) | (pts[:, 1] <= -1) | (pts[:, 1] >= 40)
+    assert far.sum() > 50 and np.all(got[far] == 0.0)
+
+
+def test_chain_geometry_kernels_on_a_circle():
+    """Tangents, normals, arc length and even resampling of a chain on a circle of radius 50 px: the
+    arc length is the chord sum (converging to r theta), tangents are perpendicular to the radius, the
+    normals point to the centre for a chain running clockwise in image axes, and resampling spaces the
+    nodes evenly along the same curve."""
+    from pipeline.track.strip import tangents_normals
+    th = np.linspace(0.0, np.pi, 301) ** 1.3 / np.pi ** 0.3   # uneven spacing
+    nodes = np.column_stack([100 + 50 * np.cos(th), 100 - 50 * np.sin(th)])
+    s = arc_length(nodes)
+    assert np.isclose(s[-1], 50 * np.pi, rtol=1e-4)
+    assert np.allclose(np.diff(s), np.hypot(*np.diff(nodes, axis=0).T))
+    t, q = tangents_normals(nodes)
+    radial = (nodes - 100.0) / 50.0
+    assert np.allclose(np.hypot(t[:, 0], t[:, 1]), 1.0)
+    assert np.abs(np.einsum("ij,ij->i", t[1:-1], radial[1:-1])).max() < 1e-3
+    assert np.allclose(np.einsum("ij,ij->i", q[1:-1], -radial[1:-1]), 1.0, atol=1e-4)
+    even = resample(nodes, 101)
+    assert np.allclose(np.hypot(*(even - 100.0).T), 50.0, atol=0.05)
+    d = np.hypot(*np.diff(even, axis=0).T)
+    assert d.std() / d.mean() < 1e-3
