@@ -1314,16 +1314,10 @@ def bridge_hidden(nodes: np.ndarray, observed: np.ndarray, dry: np.ndarray, span
     if np.count_nonzero(~observed & dry) < min_run:
         return nodes
     out = nodes.copy()
-    i = 0
-    while i < m:
-        if observed[i]:
-            i += 1
-            continue
-        j = i
-        while j + 1 < m and not observed[j + 1]:
-            j += 1
-        a, b = i - 1, j + 1
-        i = j + 1
+    # the runs [i, j] of unobserved nodes
+    ends = np.flatnonzero(np.diff(np.concatenate([[0], (~observed).astype(np.int8), [0]])))
+    for i, j in zip(ends[::2], ends[1::2] - 1):
+        a, b = int(i) - 1, int(j) + 1
         if a < 0 or b >= m or np.count_nonzero(dry[a + 1:b]) < min_run:
             continue
         left = np.arange(max(0, a - span + 1), a + 1)
