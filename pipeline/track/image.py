@@ -46,10 +46,23 @@ class Normalizer:
 
     def __call__(self, frame: np.ndarray) -> np.ndarray:
         """Feature map of one raw frame, shape (H, W), float32, ~0 background, ~1 features."""
+        if frame.ndim == 2 and frame.shape == self._gain.shape:
+            return _affine_map(frame, self._gain, self._offset)
         f = frame.astype(np.float32)
         f *= self._gain
         f += self._offset
         return f
+
+
+@njit(cache=True)
+def _affine_map(frame, gain, offset):
+    """``offset + gain * frame`` in float32, one pass (see :class:`Normalizer`)."""
+    h, w = frame.shape
+    out = np.empty((h, w), np.float32)
+    for i in range(h):
+        for j in range(w):
+            out[i, j] = np.float32(frame[i, j]) * gain[i, j] + offset[i, j]
+    return out
 
 
 def detect_polarity(frame: np.ndarray, full_scale: float) -> bool:
@@ -152,6 +165,10 @@ def sample(img: np.ndarray, x: np.ndarray, y: np.ndarray, fill: float = np.nan) 
     ndarray, shape of ``x``, float32
     """
     shp = np.shape(x)
+    if img.dtype == np.float32 and img.ndim == 2 and np.size(x) <= SMALL_SAMPLE:
+        # a few points: the compiled sampler (OpenCV's call overhead is ~20 us)
+        return _sample_points(img, np.asarray(x, np.float64).ravel(), np.asarray(y, np.float64).ravel(),
+                              np.float32(fill)).reshape(shp)
     mx = np.ascontiguousarray(np.asarray(x, np.float32).reshape(-1, 1))
     my = np.ascontiguousarray(np.asarray(y, np.float32).reshape(-1, 1))
     if mx.shape[0] == 0:
@@ -194,11 +211,33 @@ def bilinear_at(img, x, y, fill):
     y0 = int(np.floor(y))
     fx = x - x0
     fy = y - y0
-    v00 = img[y0, x0] if (x0 >= 0 and y0 >= 0) else fill
-    v01 = img[y0, x0 + 1] if (x0 + 1 < w and y0 >= 0) else fill
-    v10 = img[y0 + 1, x0] if (x0 >= 0 and y0 + 1 < h) else fill
-    v11 = img[y0 + 1, x0 + 1] if (x0 + 1 < w and y0 + 1 < h) else fill
-    return (v00 * (1 - fx) + v01 * fx) * (1 - fy) + (v10 * (1 - fx) + v11 * fx) * fy
+    # near the border: the neighbours with a non-zero weight, those outside the image as ``fill``
+    v = 0.0
+    for dy in range(2):
+        wy = fy if dy else 1.0 - fy
+        if wy == 0.0:
+            continue
+        for dx in range(2):
+            wx = fx if dx else 1.0 - fx
+            if wx == 0.0:
+                continue
+            yy = y0 + dy
+            xx = x0 + dx
+            p = img[yy, xx] if (0 <= xx < w and 0 <= yy < h) else fill
+            v += wx * wy * p
+    return v
+
+
+#: up to this many points :func:`sample` uses the compiled sampler, beyond it OpenCV's remap
+SMALL_SAMPLE = 4096
+
+
+@njit(cache=True)
+def _sample_points(img, x, y, fill):
+    out = np.empty(x.size, np.float32)
+    for i in range(x.size):
+        out[i] = bilinear_at(img, x[i], y[i], fill)
+    return out
 
 
 def frame_quality(frame: np.ndarray, full_scale: float) -> tuple[bool, float]:
@@ -212,12 +251,38 @@ def frame_quality(frame: np.ndarray, full_scale: float) -> tuple[bool, float]:
         Fraction of pixels at the full-scale value.
     """
     sub = frame[::4, ::4]
-    sat = float(np.count_nonzero(sub >= full_scale)) / sub.size
-    if sub.dtype.kind == "u" and sub.dtype.itemsize <= 2:
+    if sub.dtype.kind == "u" and sub.dtype.itemsize <= 2 and sub.ndim == 2:
         # integer frames: the 0.5 and 99.5 % levels from a histogram (np.percentile costs ~0.15 ms a frame)
-        cdf = np.cumsum(np.bincount(sub.ravel()))
-        lo, hi = np.searchsorted(cdf, [0.005 * sub.size, 0.995 * sub.size])
+        lo, hi, n_sat = _histogram_levels(sub, 256 if sub.dtype.itemsize == 1 else 65536, float(full_scale))
+        sat = n_sat / sub.size
     else:
+        sat = float(np.count_nonzero(sub >= full_scale)) / sub.size
         lo, hi = np.percentile(sub, [0.5, 99.5])
     usable = (hi - lo) > 0.05 * full_scale
     return bool(usable), sat
+
+
+@njit(cache=True)
+def _histogram_levels(sub, n_levels, full_scale):
+    """(0.5 % level, 99.5 % level, pixels at or above full scale) of an unsigned integer image."""
+    hist = np.zeros(n_levels, np.int64)
+    n_sat = 0
+    for i in range(sub.shape[0]):
+        for j in range(sub.shape[1]):
+            v = sub[i, j]
+            hist[v] += 1
+            if v >= full_scale:
+                n_sat += 1
+    n = sub.shape[0] * sub.shape[1]
+    lo = -1
+    hi = -1
+    acc = 0
+    for k in range(n_levels):
+        acc += hist[k]
+        # the first level whose cumulative count reaches the fraction (as searchsorted, side left)
+        if lo < 0 and acc >= 0.005 * n:
+            lo = k
+        if hi < 0 and acc >= 0.995 * n:
+            hi = k
+            break
+    return lo, hi, n_sat

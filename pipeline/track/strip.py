@@ -627,7 +627,17 @@ def _upper_band_row(f: np.ndarray, strong: np.ndarray, h: int, thickness_hint: f
     darkest more than 2 thicknesses below its top (a strip lying on a support darker than it: one
     dark band from the strip's top down, the support's part the darker) gives the row half a
     thickness below its top."""
-    rowscore = np.percentile(np.where(strong[None, :], f, 0), 100 * (1 - 0.35 * strong.mean()), axis=1)
+    masked = np.where(strong[None, :], f, 0)
+    # a row scores at most its maximum: rows whose maximum is below 0.7 x 0.25 can neither be the
+    # band (nor a row next to it) nor make the best score (below 0.25: no band at all).  The
+    # percentile (~2 ms a full image, run for every tilt tried) is taken on the others and their
+    # neighbours only; the rest keep their maximum, which decides nothing
+    rowscore = masked.max(axis=1).astype(np.float64)
+    need = rowscore >= 0.7 * 0.25
+    need[1:] |= need[:-1].copy()
+    need[:-1] |= need[1:].copy()
+    if need.any():
+        rowscore[need] = np.percentile(masked[need], 100 * (1 - 0.35 * strong.mean()), axis=1)
     best = float(rowscore.max())
     if best < 0.25:
         return None
