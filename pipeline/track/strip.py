@@ -773,6 +773,33 @@ def _gauss_kernel(sigma: float) -> np.ndarray:
     return k / k.sum()
 
 
+@njit(cache=True)
+def _fill_unobserved(delta, okn, nfit):
+    """``delta`` interpolated from the ``okn`` nodes, linearly extrapolated beyond the first and
+    last of them from the least-squares line through their ``nfit`` outermost (see
+    :func:`update_strip`)."""
+    m = delta.size
+    obs = np.flatnonzero(okn)
+    idx = np.arange(m).astype(np.float64)
+    filled = np.interp(idx, obs.astype(np.float64), delta[obs])
+    for end in range(2):
+        side = obs[:nfit] if end == 0 else obs[max(obs.size - nfit, 0):]
+        if side.size < 2:
+            continue
+        lo, hi = (0, obs[0]) if end == 0 else (obs[-1] + 1, m)
+        if lo >= hi:
+            continue
+        xs = side.astype(np.float64)
+        ys = delta[side]
+        xm = xs.mean()
+        ym = ys.mean()
+        var = ((xs - xm) ** 2).sum()
+        a = ((xs - xm) * (ys - ym)).sum() / var if var > 0 else 0.0
+        for i in range(lo, hi):
+            filled[i] = ym + a * (i - xm)
+    return filled
+
+
 @njit(cache=True, error_model="numpy")
 def _weighted_smooth(x, w, kernel):
     """Gaussian-weighted mean of ``x`` with weights ``w`` along a chain, ends held ('nearest')."""
@@ -1116,7 +1143,6 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             return StripState(nodes=state.nodes.copy(), thickness=state.thickness, level=state.level,
                               length=state.length, observed=observed, thickness_clean=state.thickness_clean,
                               rest_length=state.rest_length)
-        idx = np.arange(m)
         okn = w > 0
         w0 = w.copy()   # before the fill: 1 both edges, 0.5 one edge, 0.3 a ridge inside the silhouette
         measured = w0 > 0
@@ -1125,17 +1151,9 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         paired = w >= 1.0   # both edges clean (against the background on both sides)
         nfit = max(3, int(round(12.0 / spacing)))
         if not okn.all():
-            filled = np.interp(idx, idx[okn], delta[okn])
-            # beyond the last observed nodes: linear extrapolation (a rotating arm)
-            obs_i = idx[okn]
-            for end_sel, side in ((idx < obs_i[0], obs_i[:nfit]), (idx > obs_i[-1], obs_i[-nfit:])):
-                if end_sel.any() and side.size >= 2:
-                    xs_ = side.astype(float)
-                    xm, ym = xs_.mean(), delta[side].mean()
-                    var = ((xs_ - xm) ** 2).sum()
-                    a = ((xs_ - xm) * (delta[side] - ym)).sum() / var if var > 0 else 0.0
-                    filled[end_sel] = ym + a * (idx[end_sel] - xm)
-            delta = np.where(okn, delta, filled)
+            # between observed nodes: linear interpolation; beyond the last ones: the line fitted to
+            # the nfit observed nodes there, extrapolated (a rotating arm)
+            delta = np.where(okn, delta, _fill_unobserved(delta, okn, nfit))
             w = np.where(okn, w, 0.2)
         if smooth > 0:
             delta = _weighted_smooth(delta, w, _gauss_kernel(smooth))
