@@ -1361,9 +1361,8 @@ def bridge_hidden(nodes: np.ndarray, observed: np.ndarray, dry: np.ndarray, span
             if not dry[sel].all():
                 tangents.append(None)
                 continue
-            p = nodes[sel]
-            _, _, vt = np.linalg.svd(p - p.mean(axis=0), full_matrices=False)
-            tangents.append(vt[0] * np.sign(np.dot(vt[0], chord) or 1.0))
+            d = principal_axis(nodes[sel])
+            tangents.append(d * np.sign(np.dot(d, chord) or 1.0))
         u = np.linspace(0.0, 1.0, 8 * (b - a) + 1)[:, None]
         if tangents[0] is not None and tangents[1] is not None:
             h00, h10 = 2 * u ** 3 - 3 * u ** 2 + 1, u ** 3 - 2 * u ** 2 + u
@@ -1382,6 +1381,15 @@ def bridge_hidden(nodes: np.ndarray, observed: np.ndarray, dry: np.ndarray, span
         out[a + 1:b, 0] = np.interp(w, sl, pts[:, 0])
         out[a + 1:b, 1] = np.interp(w, sl, pts[:, 1])
     return out
+
+
+def principal_axis(p: np.ndarray) -> np.ndarray:
+    """Unit direction of the least-squares line through points ``p`` (shape (n, 2)): the major axis
+    of their 2x2 scatter matrix, in closed form (the sign is arbitrary)."""
+    c = p - p.mean(axis=0)
+    sxx, syy, sxy = float(c[:, 0] @ c[:, 0]), float(c[:, 1] @ c[:, 1]), float(c[:, 0] @ c[:, 1])
+    th = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
+    return np.array([np.cos(th), np.sin(th)])
 
 
 def _tips_on_axis(nodes: np.ndarray, paired: np.ndarray, tip: int, span: int,
@@ -1430,8 +1438,7 @@ def _tips_on_axis(nodes: np.ndarray, paired: np.ndarray, tip: int, span: int,
             continue   # the prediction moved this end as it was: not bent
         p = nodes[sel]
         c = p.mean(axis=0)
-        _, _, vt = np.linalg.svd(p - c, full_matrices=False)
-        d = vt[0]
+        d = principal_axis(p)
         inner, outer = (sel[0], sel[-1]) if side == 0 else (sel[-1], sel[0])
         if np.dot(nodes[inner] - nodes[outer], d) < 0:
             d = -d   # pointing out of the chain at this end
