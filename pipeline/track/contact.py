@@ -135,10 +135,21 @@ def _rays_kernel(feature, sx, sy, cos_a, sin_a, band, level, radii, step, clear_
         if min(x_a, x_b) < 0 or max(x_a, x_b) > w - 1 or min(y_a, y_b) < 0 or max(y_a, y_b) > h - 1:
             continue
         jb = k
+        inner = min(x_a, x_b) > 0 and max(x_a, x_b) < w - 1 and min(y_a, y_b) > 0 and max(y_a, y_b) < h - 1
         for j in range(k):
             x = sx + cos_a[i] * radii[j]
             y = sy + sin_a[i] * radii[j]
-            prof[j] = sign * bilinear_at(feature, x, y, np.float32(0.0))
+            if inner:
+                # (no border cases on this ray: inlined)
+                xi = int(x)
+                yi = int(y)
+                fx = x - xi
+                fy = y - yi
+                a = feature[yi, xi] + (feature[yi, xi + 1] - feature[yi, xi]) * fx
+                b = feature[yi + 1, xi] + (feature[yi + 1, xi + 1] - feature[yi + 1, xi]) * fx
+                prof[j] = sign * (a + (b - a) * fy)
+            else:
+                prof[j] = sign * bilinear_at(feature, x, y, np.float32(0.0))
             ix = min(max(int(np.floor(x + 0.5)), 0), w - 1)
             iy = min(max(int(np.floor(y + 0.5)), 0), h - 1)
             if band[iy, ix] > 0:

@@ -141,13 +141,29 @@ SPREAD_WEAK = 0.25
 @njit(cache=True)
 def _normal_profiles(feature, nodes, normals, u):
     """Bilinear profiles of ``feature`` along each node's normal at offsets ``u``, shape (M, K) float32."""
+    h, w = feature.shape
     m = nodes.shape[0]
     k = u.size
     prof = np.empty((m, k), np.float32)
     for i in range(m):
-        for j in range(k):
-            prof[i, j] = bilinear_at(feature, nodes[i, 0] + normals[i, 0] * u[j], nodes[i, 1] + normals[i, 1] * u[j],
-                                     np.float32(0.0))
+        x0, y0, nx, ny = nodes[i, 0], nodes[i, 1], normals[i, 0], normals[i, 1]
+        xa, xb = x0 + nx * u[0], x0 + nx * u[k - 1]
+        ya, yb = y0 + ny * u[0], y0 + ny * u[k - 1]
+        if min(xa, xb) >= 0.0 and min(ya, yb) >= 0.0 and max(xa, xb) < w - 1 and max(ya, yb) < h - 1:
+            # the whole profile inside the image (a segment: its ends are): no border cases
+            for j in range(k):
+                x = x0 + nx * u[j]
+                y = y0 + ny * u[j]
+                xi = int(x)
+                yi = int(y)
+                fx = x - xi
+                fy = y - yi
+                a = feature[yi, xi] + (feature[yi, xi + 1] - feature[yi, xi]) * fx
+                b = feature[yi + 1, xi] + (feature[yi + 1, xi + 1] - feature[yi + 1, xi]) * fx
+                prof[i, j] = a + (b - a) * fy
+        else:
+            for j in range(k):
+                prof[i, j] = bilinear_at(feature, x0 + nx * u[j], y0 + ny * u[j], np.float32(0.0))
     return prof
 
 
