@@ -20,7 +20,7 @@ import numpy as np
 from numba import njit
 from skimage.filters import threshold_otsu
 
-from pipeline.track.image import sample
+from pipeline.track.image import bilinear_at
 
 
 @dataclass
@@ -304,47 +304,95 @@ def ray_edges(feature: np.ndarray, xc: float, yc: float, r: float, n_rays: int, 
     clipped : bool
         True when some rays left the image.
     """
-    h, w = feature.shape
     ang = np.linspace(0, 2 * np.pi, n_rays, endpoint=False)
-    ca, sa = np.cos(ang), np.sin(ang)
     r_in, r_out = 0.55 * r, 1.45 * r + 3.0
     radii = np.arange(r_in, r_out + step, step)
-    px = xc + ca[:, None] * radii[None, :]
-    py = yc + sa[:, None] * radii[None, :]
-    prof = sample(feature, px, py, fill=0.0)
+    has_blocked = blocked is not None
+    blk = blocked if has_blocked else np.zeros((1, 1), bool)
+    ok, re, rim, clipped = _ray_edges_kernel(feature, float(xc), float(yc), np.cos(ang), np.sin(ang), radii,
+                                             float(r), float(step), blk, has_blocked,
+                                             np.nan if rim_level is None else float(rim_level))
+    a = ang[ok]
+    return xc + np.cos(a) * re, yc + np.sin(a) * re, a, float(rim), bool(clipped)
+
+
+@njit(cache=True)
+def _ray_edges_kernel(feature, xc, yc, ca, sa, radii, r, step, blocked, has_blocked, rim_level):
+    """The rays of :func:`ray_edges`: (indices of the rays with an edge, edge radii, rim level,
+    clipped); no rays (empty indices) when fewer than 6 are usable."""
+    h, w = feature.shape
+    n = ca.size
+    k = radii.size
+    prof = np.empty((n, k), np.float32)
+    valid = np.ones(n, np.bool_)
+    clipped = False
+    for i in range(n):
+        off = False
+        blk = False
+        for j in range(k):
+            x = xc + ca[i] * radii[j]
+            y = yc + sa[i] * radii[j]
+            prof[i, j] = bilinear_at(feature, x, y, np.float32(0.0))
+            # a ray whose edge region leaves the image is unusable (the drop is cut by the border)
+            if radii[j] <= 1.1 * r + 2.0 and (x < 0 or x > w - 1 or y < 0 or y > h - 1):
+                off = True
+            if has_blocked and radii[j] > 0.85 * r:
+                ox = min(max(int(np.rint(x)), 0), w - 1)
+                oy = min(max(int(np.rint(y)), 0), h - 1)
+                if blocked[oy, ox]:
+                    blk = True
+        if off:
+            clipped = True
+        valid[i] = not (off or blk)
+    rows = np.flatnonzero(valid)
+    if rows.size < 6:
+        return np.empty(0, np.int64), np.empty(0), 0.0, clipped
     outside = radii > 1.15 * r + 1.5
     inside = (radii > 0.7 * r) & (radii < 0.95 * r - 1.0)
-    # a ray whose edge region leaves the image is unusable (the drop is cut by the border)
-    near = radii <= 1.1 * r + 2.0
-    offimg = (px[:, near] < 0) | (px[:, near] > w - 1) | (py[:, near] < 0) | (py[:, near] > h - 1)
-    valid = ~offimg.any(axis=1)
-    clipped = not bool(valid.all())
-    if blocked is not None:
-        ox = np.clip(np.rint(px[:, radii > 0.85 * r]).astype(int), 0, w - 1)
-        oy = np.clip(np.rint(py[:, radii > 0.85 * r]).astype(int), 0, h - 1)
-        valid &= ~np.any(blocked[oy, ox], axis=1)
-    if valid.sum() < 6:
-        return np.empty(0), np.empty(0), np.empty(0), 0.0, clipped
-    prof = prof[valid]
-    out_lvl = np.median(prof[:, outside], axis=1)
-    if rim_level is None:
-        rim_level = float(np.median(prof[:, inside])) if inside.any() else 1.0
-    mid = 0.5 * (out_lvl + rim_level)
-    above = prof >= mid[:, None]
-    # crossings between sample j and j+1 where inner is above mid and outer below
-    cross = above[:, :-1] & ~above[:, 1:]
-    cand_r = radii[:-1] + step * 0.5
-    score = np.where(cross, np.abs(cand_r[None, :] - r), np.inf)
-    jbest = np.argmin(score, axis=1)
-    ok = np.isfinite(score[np.arange(score.shape[0]), jbest])
-    rows = np.arange(score.shape[0])[ok]
-    jb = jbest[ok]
-    p0 = prof[rows, jb]
-    p1 = prof[rows, jb + 1]
-    frac = (p0 - mid[ok]) / np.where(p0 - p1 == 0, 1e-9, p0 - p1)
-    re = radii[jb] + np.clip(frac, 0, 1) * step
-    a = ang[valid][ok]
-    return xc + np.cos(a) * re, yc + np.sin(a) * re, a, float(rim_level), clipped
+    if np.isnan(rim_level):
+        n_in = np.count_nonzero(inside)
+        if n_in > 0:
+            vals = np.empty(rows.size * n_in, np.float32)
+            c = 0
+            for i in rows:
+                for j in range(k):
+                    if inside[j]:
+                        vals[c] = prof[i, j]
+                        c += 1
+            rim_level = np.median(vals)
+        else:
+            rim_level = 1.0
+    n_out = np.count_nonzero(outside)
+    buf = np.empty(n_out, np.float32)
+    ok = np.zeros(rows.size, np.bool_)
+    re = np.empty(rows.size)
+    for q in range(rows.size):
+        i = rows[q]
+        c = 0
+        for j in range(k):
+            if outside[j]:
+                buf[c] = prof[i, j]
+                c += 1
+        mid = 0.5 * (np.median(buf) + rim_level)
+        # the crossing (inner sample above mid, outer below) nearest the expected radius
+        best = np.inf
+        jb = -1
+        for j in range(k - 1):
+            if prof[i, j] >= mid and not (prof[i, j + 1] >= mid):
+                sc = abs(radii[j] + 0.5 * step - r)
+                if sc < best:
+                    best = sc
+                    jb = j
+        if jb < 0:
+            continue
+        p0 = prof[i, jb]
+        p1 = prof[i, jb + 1]
+        den = p0 - p1
+        if den == 0:
+            den = 1e-9
+        ok[q] = True
+        re[q] = radii[jb] + min(max((p0 - mid) / den, 0.0), 1.0) * step
+    return rows[ok], re[ok], rim_level, clipped
 
 
 def fit_drop(feature: np.ndarray, guess: tuple[float, float, float], n_rays: int = 128,

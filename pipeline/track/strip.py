@@ -23,7 +23,6 @@ import cv2
 import numpy as np
 from numba import njit
 from scipy.ndimage import median_filter
-from scipy.spatial import cKDTree
 
 from pipeline.track.image import bilinear_at, sample
 
