@@ -473,3 +473,34 @@ def test_chain_geometry_kernels_on_a_circle():
     assert np.allclose(np.hypot(*(even - 100.0).T), 50.0, atol=0.05)
     d = np.hypot(*np.diff(even, axis=0).T)
     assert d.std() / d.mean() < 1e-3
+
+
+def test_fill_of_unobserved_nodes_is_exact_on_a_linear_displacement():
+    """Displacements that vary linearly along the chain are reproduced exactly where nodes are
+    unobserved: between observed nodes (interpolation) and beyond the first and last observed ones
+    (the line through the outermost observed nodes, extrapolated); a quadratic is not (the
+    extrapolation is a line)."""
+    from pipeline.track.strip import _fill_unobserved
+    m = 60
+    i = np.arange(m, dtype=float)
+    okn = np.ones(m, bool)
+    okn[:7] = okn[25:31] = okn[50:] = False
+    line = 0.3 - 0.02 * i
+    got = _fill_unobserved(np.where(okn, line, np.nan), okn, 6)
+    assert np.allclose(got, line, atol=1e-12)
+    quad = 1e-3 * (i - 20.0) ** 2
+    got = _fill_unobserved(np.where(okn, quad, np.nan), okn, 6)
+    assert np.abs(got[50:] - quad[50:]).max() > 1e-3
+
+
+def test_principal_axis_of_points_along_a_line():
+    """The closed-form major axis of points scattered along a line at any angle is that line's
+    direction (up to sign)."""
+    from pipeline.track.strip import principal_axis
+    rng = np.random.default_rng(2)
+    for ang in np.deg2rad([0.0, 17.0, 45.0, 89.9, 90.0, 135.0, -60.0]):
+        t = np.linspace(-6.0, 6.0, 7)
+        p = np.column_stack([10 + t * np.cos(ang), -4 + t * np.sin(ang)]) + rng.normal(0, 0.02, (7, 2))
+        d = principal_axis(p)
+        assert abs(np.hypot(*d) - 1.0) < 1e-12
+        assert abs(abs(d @ [np.cos(ang), np.sin(ang)]) - 1.0) < 1e-4
