@@ -59,7 +59,7 @@ def test_written_files_are_readable_by_others(tmp_path):
     from pipeline.outputs import write_text
     write_text(tmp_path / "a.md", "x")
     write_json(tmp_path / "b.json", {})
-    with atomic_output_dir(tmp_path / "d") as d:
+    with atomic_output_dir(tmp_path / "d"):
         pass
     for p in (tmp_path / "a.md", tmp_path / "b.json", tmp_path / "d"):
         assert p.stat().st_mode & 0o044 == 0o044, p

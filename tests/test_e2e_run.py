@@ -7,7 +7,6 @@ in Chromium), then the same recordings on a local Dask cluster.
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
 import sys
 import time

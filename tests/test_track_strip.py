@@ -91,7 +91,6 @@ def test_strip_stays_on_a_shiny_support_under_the_drop():
     """Flat strip on a mirror, the drop landing: strip, drop and their reflections leave no edge under
     the wet zone; the strip stays on its support (within 0.3 px) rather than follow the drop."""
     from pipeline.synth import Optics, Scenario, render_frames, truth_centerline
-    from pipeline.synth.render import Renderer
     sc = Scenario(n_frames=16, width_px=320, height_px=160, strip_length_mm=5.0, drop_radius_mm=0.6,
                   spreading_max_mm=1.5, impact_frame=6.4)
     op = Optics(support="reflective", noise=0.02)

@@ -240,7 +240,6 @@ def main(argv=None) -> int:
     df.to_csv(out / "sim.csv", index=False)
     f100 = df[(df.scene == "fig5") & (df.segments == 100) & df.solver.str.startswith("implicit")].iloc[0]
     c100 = df[(df.scene == "cantilever") & (df.segments == 100) & (df.error_to == "physics.md table")].iloc[0]
-    b100 = df[(df.scene == "fig5") & df.solver.str.startswith("baseline")]
     lines = ["# Simulator benchmark (`pipeline bench sim`)", "",
              f"Best of {args.repeat} runs, compiled kernels warmed up first. Machine shared by other jobs: "
              "wall times are upper bounds.", "",

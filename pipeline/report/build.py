@@ -384,7 +384,7 @@ def write_report(run_dir: str | Path, title: str = "Drop impact on elastic strip
     wdf = pd.DataFrame(allw, columns=["id", "stage", "message"])
     tables["warnings"] = wdf
     P.sections.append(f"<h2>Warnings ({len(wdf)})</h2>" + (table(wdf) if len(wdf) else "<p>None.</p>"))
-    P.sections.append(f"<p class='note'>Tables as CSV beside this page: "
+    P.sections.append("<p class='note'>Tables as CSV beside this page: "
                       + ", ".join(f"{k}.csv" for k in tables) + f". Report built in "
                       f"{time.perf_counter() - t0:.1f} s with {P.n_figures} figures.</p>")
 

@@ -26,7 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.linalg import solve_banded, eigh_tridiagonal
+from scipy.linalg import solve_banded
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
