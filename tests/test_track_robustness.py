@@ -239,3 +239,32 @@ def test_noisy_and_dim_recordings(name, optics, monkeypatch):
     for key, limit in TARGETS.items():
         assert abs(r[key]) < limit, f"{key} = {r[key]:.3g} (target {limit})"
     assert r["contact_missing"] == 0 and r["final_state_ok"]
+
+
+@pytest.mark.parametrize("lighting, amplitude, jitter", [("backlit", 0.15, 0.0), ("backlit", 0.0, 0.1),
+                                                         ("frontlit", 0.1, 0.0)])
+def test_lamp_flicker_and_exposure_jitter(lighting, amplitude, jitter):
+    """Mains-powered lamps flicker at 100 Hz and a high-speed camera's exposure jitters: every frame's
+    gain is 1 + A sin(2 pi 100 Hz t) + N(0, jitter) (A 10-15 %, jitter 10 %), the background estimated
+    from the first frame only.  Every target holds on the open fold: the edges are half-way crossings
+    between levels measured locally in each frame, not fixed thresholds."""
+    import numpy as np
+
+    from pipeline.bench.track import _errors
+    from pipeline.synth import render_frames, truth_centerline, truth_frames, truth_summary
+    from pipeline.track import track_frames
+
+    sc, op = grid_point("backlit" if lighting == "backlit" else "frontlit", "fold-open", 3)
+    rng = np.random.default_rng(0)
+    frames = []
+    for i, f in enumerate(render_frames(sc, op, seed=3)):
+        g = 1 + amplitude * np.sin(2 * np.pi * 100.0 * i / sc.fps + 0.7) + jitter * rng.normal()
+        frames.append(np.clip(np.rint(f.astype(float) * g), 0, op.full_scale).astype(f.dtype))
+    tf = truth_frames(sc)
+    res = track_frames(frames, fps=sc.fps, strip_length_mm=sc.strip_length_mm, mm_per_px=sc.mm_per_px,
+                       gravity_m_s2=sc.gravity_m_s2, strip_thickness_mm=sc.strip_thickness_mm,
+                       full_scale=op.full_scale)
+    e = _errors(sc, op, res, tf, truth_centerline(sc), truth_summary(sc, tf, op))
+    for key, limit in TARGETS.items():
+        assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
+    assert e["contact_missing"] == 0 and e["final_state_ok"]
