@@ -125,3 +125,21 @@ def test_recording_meta_validates_directly():
         RecordingMeta(fps=100)
     with pytest.raises(ParameterError, match="must be positive"):
         meta.replace(mm_per_px=-0.1)
+
+
+def test_intensity_gamma_is_an_optional_key_in_range(video):
+    """``intensity_gamma`` (beyond contracts.md's keys) is read without an unknown-key warning, kept
+    out of the contract's keys when absent, and refused outside [0.2, 5] naming the file."""
+    sidecar(video.with_suffix(".json"), strip_length_mm=10, intensity_gamma=0.45)
+    meta = load_metadata(video)
+    assert meta.intensity_gamma == 0.45 and not meta.warnings
+    assert meta.to_dict()["intensity_gamma"] == 0.45
+    assert "intensity_gamma" not in META_KEYS
+    sidecar(video.with_suffix(".json"), strip_length_mm=10)
+    assert load_metadata(video).intensity_gamma is None
+    assert "intensity_gamma" not in load_metadata(video).to_dict()
+    for bad in (0.1, 7.0):
+        sidecar(video.with_suffix(".json"), strip_length_mm=10, intensity_gamma=bad)
+        with pytest.raises(ParameterError, match="intensity_gamma must lie in") as exc:
+            load_metadata(video)
+        assert "drop07" in str(exc.value)

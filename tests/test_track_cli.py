@@ -158,3 +158,21 @@ def test_drop_missing_the_strip():
         frames.append(art.to_uint8(img))
     with pytest.raises(MeasurementError, match="misses the strip"):
         track_frames(frames, fps=1e4, strip_length_mm=4.4, mm_per_px=0.02, gravity_m_s2=0.0)
+
+
+def test_cli_reads_the_tone_curve_from_the_sidecar(recording, tmp_path):
+    """``intensity_gamma`` in a sidecar (``--meta``) reaches the tracker: the summary says which curve
+    was undone, and the output still follows the contract; an impossible value is a clear error and
+    leaves no output."""
+    meta = json.loads(recording["meta"].read_text())
+    side = tmp_path / "gamma.json"
+    side.write_text(json.dumps({**meta, "intensity_gamma": 0.9}))
+    out = tmp_path / "g"
+    assert main(["track", str(recording["video"]), "--out", str(out), "--meta", str(side)]) == 0
+    chk = subprocess.run([sys.executable, str(CHECK_CONTRACT), "track", str(out)], capture_output=True, text=True)
+    assert chk.returncode == 0, chk.stdout
+    assert json.loads((out / "summary.json").read_text())["intensity_gamma"] == 0.9
+    side.write_text(json.dumps({**meta, "intensity_gamma": 0.0}))
+    bad = tmp_path / "bad"
+    assert main(["track", str(recording["video"]), "--out", str(bad), "--meta", str(side)]) != 0
+    assert not bad.exists()

@@ -268,3 +268,34 @@ def test_lamp_flicker_and_exposure_jitter(lighting, amplitude, jitter):
     for key, limit in TARGETS.items():
         assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
     assert e["contact_missing"] == 0 and e["final_state_ok"]
+
+
+@pytest.mark.parametrize("condition, preset, gamma", [("backlit", "fold-open", 0.45),
+                                                      ("defocus 1.5 px + exposure 0.8", "flat", 0.45),
+                                                      ("frontlit", "fold-open", 1.5)])
+def test_tone_curve_given_in_the_metadata(condition, preset, gamma):
+    """A recording stored through a tone curve (stored = linear ** gamma, as some camera exports): the
+    half-way edges move with it (R off by 0.4-1.5 %, beyond its 0.2 % target, checked here on the
+    raw frames), and with ``intensity_gamma`` the frames are linearised first and every target holds."""
+    import numpy as np
+
+    from pipeline.bench.track import _errors
+    from pipeline.synth import render_frames, truth_centerline, truth_frames, truth_summary
+    from pipeline.track import track_frames
+
+    sc, op = grid_point(condition, preset, 3)
+    fs = op.full_scale
+    frames = [np.clip(np.rint(fs * (f.astype(float) / fs) ** gamma), 0, fs).astype(f.dtype)
+              for f in render_frames(sc, op, seed=3)]
+    tf = truth_frames(sc)
+    truth = truth_summary(sc, tf, op)
+    kw = dict(fps=sc.fps, strip_length_mm=sc.strip_length_mm, mm_per_px=sc.mm_per_px, gravity_m_s2=sc.gravity_m_s2,
+              strip_thickness_mm=sc.strip_thickness_mm, full_scale=fs)
+    raw = track_frames(frames, **kw)
+    assert abs(raw.summary["drop_radius_mm"] / truth["drop_radius_mm"] - 1) * 100 > TARGETS["R_err_pct"]
+    res = track_frames(frames, intensity_gamma=gamma, **kw)
+    assert res.summary["intensity_gamma"] == gamma
+    e = _errors(sc, op, res, tf, truth_centerline(sc), truth)
+    for key, limit in TARGETS.items():
+        assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
+    assert e["contact_missing"] == 0 and e["final_state_ok"]

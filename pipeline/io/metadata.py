@@ -25,6 +25,12 @@ from pipeline.errors import InputError, ParameterError
 META_KEYS = ("fps", "mm_per_px", "strip_length_mm", "strip_thickness_mm", "strip_width_mm",
              "youngs_modulus_pa", "strip_density_kg_m3", "liquid_density_kg_m3",
              "surface_tension_n_m", "gravity_m_s2")
+#: Keys beyond contracts.md's (optional): ``intensity_gamma``, the exponent of the camera's tone curve
+#: (stored = linear ** gamma, on values scaled to the full range; 1 for a linear recording).
+EXTRA_KEYS = ("intensity_gamma",)
+ALL_KEYS = META_KEYS + EXTRA_KEYS
+#: accepted range of intensity_gamma
+GAMMA_RANGE = (0.2, 5.0)
 DEFAULTS = {"liquid_density_kg_m3": 998.0, "surface_tension_n_m": 0.072, "gravity_m_s2": 9.81}
 #: Manifest columns that are not metadata (accepted in overrides without a warning).
 MANIFEST_KEYS = frozenset({"id", "video", "series", "notes", "note", "comment", "comments"})
@@ -81,6 +87,10 @@ class RecordingMeta:
         Needed for simulation only.
     liquid_density_kg_m3, surface_tension_n_m, gravity_m_s2 : float
         Defaults 998, 0.072, 9.81.
+    intensity_gamma : float or None
+        The recording's tone curve, stored = linear ** gamma (values scaled
+        to the full range); None: linear.  The tracker linearises the frames
+        with it (its edges are half-way crossings of intensity).
     fps_source : str or None
         "override", "sidecar", "file" or None.
     source : str or None
@@ -99,17 +109,22 @@ class RecordingMeta:
     liquid_density_kg_m3: float = DEFAULTS["liquid_density_kg_m3"]
     surface_tension_n_m: float = DEFAULTS["surface_tension_n_m"]
     gravity_m_s2: float = DEFAULTS["gravity_m_s2"]
+    intensity_gamma: float | None = None
     fps_source: str | None = None
     source: str | None = None
     warnings: tuple[str, ...] = field(default_factory=tuple)
 
     def __post_init__(self):
         where = self.source or "recording metadata"
-        for key in META_KEYS:
+        for key in ALL_KEYS:
             v = _number(key, getattr(self, key), where)
             if v is None and key in DEFAULTS:
                 v = DEFAULTS[key]
             object.__setattr__(self, key, v)
+        g = self.intensity_gamma
+        if g is not None and not (GAMMA_RANGE[0] <= g <= GAMMA_RANGE[1]):
+            raise ParameterError(f"intensity_gamma must lie in [{GAMMA_RANGE[0]:g}, {GAMMA_RANGE[1]:g}] (stored = "
+                                 f"linear ** gamma), got {g:g}", where)
         if self.strip_length_mm is None:
             raise ParameterError("strip_length_mm is required (the strip length L in mm); give it in the "
                                  "sidecar JSON, with --meta FILE, or as a manifest column", where)
@@ -131,6 +146,7 @@ class RecordingMeta:
     def to_dict(self) -> dict:
         """The contracts.md keys (None where absent), plus fps_source, source and warnings."""
         d = {k: getattr(self, k) for k in META_KEYS}
+        d.update({k: getattr(self, k) for k in EXTRA_KEYS if getattr(self, k) is not None})
         d.update(fps_source=self.fps_source, source=self.source, warnings=list(self.warnings))
         return d
 
@@ -210,7 +226,7 @@ def load_metadata(video_path: str | os.PathLike, meta_path: str | os.PathLike | 
     if side is not None:
         source = str(side)
         for key, v in read_sidecar(side).items():
-            if key not in META_KEYS:
+            if key not in ALL_KEYS:
                 warnings.append(f"{side.name}: unknown metadata key {key!r} ignored")
                 continue
             x = _number(key, v, str(side))
@@ -219,7 +235,7 @@ def load_metadata(video_path: str | os.PathLike, meta_path: str | os.PathLike | 
     for key, v in (overrides or {}).items():
         if key in MANIFEST_KEYS:
             continue
-        if key not in META_KEYS:
+        if key not in ALL_KEYS:
             warnings.append(f"unknown metadata key {key!r} in the overrides ignored")
             continue
         x = _number(key, v, "overrides")

@@ -65,6 +65,29 @@ def _affine_map(frame, gain, offset):
     return out
 
 
+class Linearizer:
+    """Undoes a recording's tone curve: raw frames to linear intensity (float32, same full scale).
+
+    ``stored = full_scale (linear / full_scale) ** gamma``, so ``linear =
+    full_scale (stored / full_scale) ** (1 / gamma)``; integer frames through
+    a lookup table.
+    """
+
+    def __init__(self, full_scale: float, gamma: float):
+        self.full_scale = float(full_scale)
+        self.gamma = float(gamma)
+        self._lut = None
+        if self.full_scale <= 65535 and float(self.full_scale).is_integer():
+            v = np.arange(int(self.full_scale) + 1, dtype=np.float64)
+            self._lut = (self.full_scale * (v / self.full_scale) ** (1.0 / self.gamma)).astype(np.float32)
+
+    def __call__(self, frame: np.ndarray) -> np.ndarray:
+        if self._lut is not None and frame.dtype.kind == "u":
+            return self._lut[np.minimum(frame, self._lut.size - 1)]
+        f = np.clip(np.asarray(frame, np.float64) / self.full_scale, 0.0, None)
+        return (self.full_scale * f ** (1.0 / self.gamma)).astype(np.float32)
+
+
 def detect_polarity(frame: np.ndarray, full_scale: float) -> bool:
     """True when the features are bright on a dark background.
 

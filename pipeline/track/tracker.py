@@ -17,13 +17,14 @@ import numpy as np
 import pandas as pd
 
 from pipeline.errors import InputError, MeasurementError, ParameterError, PipelineError
+from pipeline.io.metadata import GAMMA_RANGE
 from pipeline.geometry import angle_swept, classify, encapsulation_of, polygon_centroid, shoelace, wet_polyline
 from pipeline.outputs import atomic_output_dir, write_json
 from pipeline.progress import progress as progress_bar
 from pipeline.track.contact import (PREDICTION_SIGMA_PX, ContactHold, contact_velocity, crossing_slope,
                                     fuse_with_prediction, jump_limits, measure_contacts, project)
 from pipeline.track.drop import Circle, fit_drop, rough_drop
-from pipeline.track.image import frame_quality, make_normalizer, sample
+from pipeline.track.image import Linearizer, frame_quality, make_normalizer, sample
 from pipeline.track.settings import TrackSettings
 from pipeline.track.strip import (MENISCUS_PX, REACQUIRE_WINDOWS, LOST_END_NODES, StripState, arc_length,
                                   lost_end_nodes, measure_rest, reacquire_end, resample, update_strip)
@@ -69,6 +70,7 @@ class _Meta:
     gravity_m_s2: float = 9.81
     liquid_density_kg_m3: float = 998.0
     surface_tension_n_m: float = 0.072
+    intensity_gamma: float | None = None
     warnings: list = field(default_factory=list)
 
 
@@ -91,7 +93,7 @@ def _meta_values(meta: Any) -> _Meta:
     return _Meta(fps=get("fps"), mm_per_px=get("mm_per_px"), strip_length_mm=get("strip_length_mm"),
                  strip_thickness_mm=get("strip_thickness_mm"),
                  gravity_m_s2=get("gravity_m_s2", 9.81), liquid_density_kg_m3=get("liquid_density_kg_m3", 998.0),
-                 surface_tension_n_m=get("surface_tension_n_m", 0.072),
+                 surface_tension_n_m=get("surface_tension_n_m", 0.072), intensity_gamma=get("intensity_gamma"),
                  warnings=list(getattr(meta, "warnings", []) or []) if not isinstance(meta, dict) else [])
 
 
@@ -132,8 +134,8 @@ def track_recording(video_path: str | os.PathLike, meta: Any = None, settings: T
         meta = load_metadata(video_path, meta_path=meta, overrides=overrides)
     elif overrides:
         base = {k: getattr(meta, k, None) for k in ("fps", "mm_per_px", "strip_length_mm", "strip_thickness_mm",
-                                                     "gravity_m_s2",
-                                                     "liquid_density_kg_m3", "surface_tension_n_m")} \
+                                                     "gravity_m_s2", "liquid_density_kg_m3",
+                                                     "surface_tension_n_m", "intensity_gamma")} \
             if not isinstance(meta, dict) else dict(meta)
         base.update({k: v for k, v in overrides.items() if v is not None})
         meta = base
@@ -159,7 +161,7 @@ def track_recording(video_path: str | os.PathLike, meta: Any = None, settings: T
                 return _track(frames, fps=m.fps, strip_length_mm=m.strip_length_mm, mm_per_px=m.mm_per_px,
                               gravity_m_s2=m.gravity_m_s2, liquid_density_kg_m3=m.liquid_density_kg_m3,
                               surface_tension_n_m=m.surface_tension_n_m, strip_thickness_mm=m.strip_thickness_mm,
-                              full_scale=full_scale, settings=settings,
+                              full_scale=full_scale, settings=settings, intensity_gamma=m.intensity_gamma,
                               source=src, progress=progress, warnings=warnings + read_warn)
             except _ReadFailure as fail:
                 # frames from fail.index on cannot be read: track the readable ones (as a truncated file)
@@ -270,7 +272,8 @@ def track_frames(frames: Sequence[np.ndarray], fps: float, strip_length_mm: floa
                  liquid_density_kg_m3: float = 998.0, surface_tension_n_m: float = 0.072,
                  strip_thickness_mm: float | None = None,
                  full_scale: float | None = None, settings: TrackSettings = TrackSettings(),
-                 source: str = "frames", progress: bool = False, warnings: list | None = None) -> TrackResult:
+                 source: str = "frames", progress: bool = False, warnings: list | None = None,
+                 intensity_gamma: float | None = None) -> TrackResult:
     """Track a drop impact in a sequence of frames.
 
     Parameters
@@ -297,6 +300,13 @@ def track_frames(frames: Sequence[np.ndarray], fps: float, strip_length_mm: floa
         Show a "frames tracked" progress bar.
     warnings : list of str, optional
         Warnings collected before (reading, metadata).
+    intensity_gamma : float, optional
+        The recording's tone curve (stored = linear ** gamma on values
+        scaled to the full range, e.g. 0.45 for an sRGB-like export): the
+        frames are linearised before measuring.  The edges are half-way
+        crossings of intensity, so a non-linear recording biases them: at
+        gamma 0.45, R by -0.6 % (-1.5 % defocused) and spreading by -0.9 %.
+        None: linear (raw MRAW/CINE are).
 
     Returns
     -------
@@ -305,13 +315,14 @@ def track_frames(frames: Sequence[np.ndarray], fps: float, strip_length_mm: floa
     return _track(_ListFrames(frames), fps=fps, strip_length_mm=strip_length_mm, mm_per_px=mm_per_px,
                   gravity_m_s2=gravity_m_s2, liquid_density_kg_m3=liquid_density_kg_m3,
                   surface_tension_n_m=surface_tension_n_m, strip_thickness_mm=strip_thickness_mm,
-                  full_scale=full_scale, settings=settings, source=source, progress=progress, warnings=warnings)
+                  full_scale=full_scale, settings=settings, source=source, progress=progress, warnings=warnings,
+                  intensity_gamma=intensity_gamma)
 
 
 def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float | None, gravity_m_s2: float,
            liquid_density_kg_m3: float, surface_tension_n_m: float, strip_thickness_mm: float | None,
            full_scale: float | None, settings: TrackSettings, source: str, progress: bool,
-           warnings: list | None) -> TrackResult:
+           warnings: list | None, intensity_gamma: float | None = None) -> TrackResult:
     """The tracker on a frame source read in two sequential passes (see :func:`track_frames`).
 
     ``frames`` has ``len()`` and ``iter_frames(start, stop)``: a first pass
@@ -329,6 +340,10 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
                                "and after impact)", source)
     if mm_per_px is None and not strip_length_mm:
         raise ParameterError("neither mm_per_px nor strip_length_mm is given: no scale", source)
+    if intensity_gamma is not None and not (isinstance(intensity_gamma, (int, float))
+                                            and GAMMA_RANGE[0] <= intensity_gamma <= GAMMA_RANGE[1]):
+        raise ParameterError(f"intensity_gamma must lie in [{GAMMA_RANGE[0]:g}, {GAMMA_RANGE[1]:g}], got "
+                             f"{intensity_gamma!r}", source)
     s = settings
 
     # ---------------------------------------------------------------- set-up
@@ -351,6 +366,8 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
         warnings.append(f"frames 0-{first - 1} are blank; tracking starts at frame {first}")
     quality_at = len(warnings)   # the warnings on the later frames' quality go here, after the pass
 
+    lin = (lambda img: img) if intensity_gamma in (None, 1.0) else Linearizer(full_scale, intensity_gamma)
+    f0 = lin(f0)
     norm = make_normalizer(f0, full_scale, feature_px=0.6 * min(f0.shape))
     F0 = norm(f0)
     H, W = F0.shape
@@ -429,7 +446,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
                 usable[i], saturated[i] = frame_quality(img, full_scale)
                 if not usable[i]:
                     continue
-            F = F0 if i == first else norm(img)
+            F = F0 if i == first else norm(lin(img))
             del img
             # --- strip (predicted with the last motion)
             new = _track_strip(F, state, prev_nodes if contact_started else None, s, prev_contacts,
@@ -715,6 +732,8 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
         "strip_rest_angle_deg": float(np.degrees(np.arctan(-a_line))),
         "encapsulation_angle_deg": angle,
         "polarity": "bright-on-dark" if norm.invert else "dark-on-bright",
+        # the tone curve undone before measuring (None: the recording taken as linear)
+        "intensity_gamma": None if intensity_gamma in (None, 1.0) else float(intensity_gamma),
     }
     return TrackResult(summary=summary, frames=frames_df, centerline=centerline_df)
 
