@@ -281,3 +281,38 @@ def test_mouth_seed_lies_in_the_liquid_beyond_the_wet_zone():
     assert p[0] == pytest.approx(100.0, abs=1e-6)
     assert p[1] == pytest.approx(100 + 30 * np.sin(0.1 * np.pi) - 0.5 * chord, abs=1e-6)
     assert mouth_seed(np.zeros_like(F), nodes, face, s, (s[0], s[-1]), 0.5) is None
+
+
+def test_stuck_pixels_found_and_repaired_without_touching_the_image():
+    """Hot pixels (saturated single pixels) scattered over a rendered frame (drop, strip, dust, 2 %
+    noise): those that stand out of a flat neighbourhood are found, none elsewhere (the blurred edges
+    of the strip, the drop and the dust are never a single pixel), the repair puts the neighbours'
+    median there and leaves every other pixel as it was; a clean frame has none."""
+    from pipeline.bench.track import grid_point
+    from pipeline.synth import render_frames
+    from pipeline.track.image import StuckPixels
+    sc, op = grid_point("reflective + dust + vignetting", "fold-encapsulated", 3)
+    frames = list(render_frames(sc, op, seed=3))
+    clean = np.asarray(frames[len(frames) // 2])
+    assert len(StuckPixels(clean, op.full_scale)) == 0
+    rng = np.random.default_rng(1)
+    h, w = clean.shape
+    ys, xs = rng.integers(1, h - 1, 300), rng.integers(1, w - 1, 300)
+    hot = clean.copy()
+    hot[ys, xs] = op.full_scale
+    sp = StuckPixels(hot, op.full_scale)
+    found = set(zip(sp.rows.tolist(), sp.cols.tolist()))
+    injected = set(zip(ys.tolist(), xs.tolist()))
+    assert found <= injected and len(found) > 150
+    fixed = sp(hot)
+    # every lone hot pixel on a dark, flat neighbourhood (the drop, the strip, the support) is found:
+    # not one beside another, nor one on a steep edge (its neighbours spread over 10 % of the range)
+    on_dark = [(r, c) for r, c in zip(ys, xs) if clean[r, c] < 0.5 * op.full_scale
+               and np.ptp(clean[r - 1:r + 2, c - 1:c + 2]) < 0.1 * op.full_scale
+               and not any((r + dy, c + dx) in injected for dy in (-1, 0, 1) for dx in (-1, 0, 1) if dy or dx)]
+    assert len(on_dark) > 50 and all((r, c) in found for r, c in on_dark)
+    r, c = np.array(on_dark).T
+    assert np.max(np.abs(fixed[r, c].astype(float) - clean[r, c])) < 0.2 * op.full_scale
+    untouched = np.ones_like(clean, bool)
+    untouched[sp.rows, sp.cols] = False
+    assert np.array_equal(fixed[untouched], hot[untouched])

@@ -51,3 +51,15 @@ def test_cine_upper_drop_on_a_fibre_is_a_smooth_circle(real_data):
     assert np.ptp(x) < 0.5                         # on the fibre's axis
     assert np.all(np.abs(np.diff(r)) < 0.3)        # no jumps: the same outline every frame
     assert 20 < r.mean() < 40
+
+
+def test_real_optics_have_no_false_stuck_pixels(real_data):
+    """Real 12-bit frames (the backlit ball in MRAW, the drops on a fibre in CINE) are sharp, with
+    single-pixel texture of 5-12 % of the range: none of it is taken for a stuck pixel, in any of four
+    frames through each recording (a single-frame rule without the neighbourhood test flagged 2-227)."""
+    from pipeline.track.image import StuckPixels
+    for name in ("ball_12bit.mraw", "cine_781.cine"):
+        with open_recording(real_data / name) as rec:
+            n, full = len(rec), (1 << rec.bit_depth) - 1
+            counts = [len(StuckPixels(rec.get_frame(k), full)) for k in (0, n // 3, 2 * n // 3, n - 1)]
+        assert counts == [0, 0, 0, 0], (name, counts)

@@ -299,3 +299,34 @@ def test_tone_curve_given_in_the_metadata(condition, preset, gamma):
     for key, limit in TARGETS.items():
         assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
     assert e["contact_missing"] == 0 and e["final_state_ok"]
+
+
+@pytest.mark.parametrize("preset", ["fold-encapsulated", "fold-closing"])
+def test_hot_pixels(preset):
+    """300 saturated sensor pixels (0.4 % of a 384 x 192 frame) at fixed places in every frame: found
+    in the first frame (a single pixel above all 8 neighbours) and repaired in every frame, every target
+    holds (without the repair the wrapping fold's contact lines were 3.7 px RMS and spreading_max 4 %
+    off, the closing arms' centreline 1.2 px), and the summary counts them."""
+    import numpy as np
+
+    from pipeline.bench.track import _errors
+    from pipeline.synth import render_frames, truth_centerline, truth_frames, truth_summary
+    from pipeline.track import track_frames
+
+    sc, op = grid_point("backlit", preset, 3)
+    frames = list(render_frames(sc, op, seed=3))
+    rng = np.random.default_rng(1)
+    h, w = frames[0].shape
+    ys, xs = rng.integers(0, h, 300), rng.integers(0, w, 300)
+    for f in frames:
+        f[ys, xs] = op.full_scale
+    tf = truth_frames(sc)
+    res = track_frames(frames, fps=sc.fps, strip_length_mm=sc.strip_length_mm, mm_per_px=sc.mm_per_px,
+                       gravity_m_s2=sc.gravity_m_s2, strip_thickness_mm=sc.strip_thickness_mm,
+                       full_scale=op.full_scale)
+    assert 100 < res.summary["stuck_pixels"] <= 300
+    assert any("stuck pixel" in w for w in res.summary["warnings"])
+    e = _errors(sc, op, res, tf, truth_centerline(sc), truth_summary(sc, tf, op))
+    for key, limit in TARGETS.items():
+        assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
+    assert e["contact_missing"] == 0 and e["final_state_ok"]

@@ -65,6 +65,59 @@ def _affine_map(frame, gain, offset):
     return out
 
 
+#: a stuck (hot or dead) pixel departs from all 8 neighbours, the same way, by at least this many
+#: noise sigmas and STUCK_MIN_FRACTION of the full range (a blurred image has no such single pixel)
+STUCK_SIGMAS = 8.0
+STUCK_MIN_FRACTION = 0.05
+STUCK_SPREAD = 2.0
+
+
+class StuckPixels:
+    """Single pixels brighter (hot) or darker (dead) than all 8 neighbours in a frame, and their repair.
+
+    Found in one raw frame: a pixel whose value departs from every one of its
+    8 neighbours, the same way, by more than ``max(STUCK_SIGMAS`` noise,
+    ``STUCK_MIN_FRACTION`` of the full range): an optical image (blurred over a
+    pixel or more, dust and strip edges included) has no such pixel; a sensor
+    defect is one, in every frame.  :meth:`__call__` replaces them in a frame
+    by the median of their 8 neighbours.
+
+    Attributes
+    ----------
+    rows, cols : ndarray of int
+        Their positions (empty when none).
+    """
+
+    _OFFSETS = ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))
+
+    def __init__(self, frame: np.ndarray, full_scale: float):
+        f = np.asarray(frame, np.float32)
+        h, w = f.shape
+        pad = np.pad(f, 1, mode="edge")
+        nb = np.stack([pad[1 + dy:1 + dy + h, 1 + dx:1 + dx + w] for dy, dx in self._OFFSETS])
+        sigma = 1.4826 * float(np.median(np.abs(np.diff(f[::2, ::2], axis=1)))) / np.sqrt(2.0)
+        thr = max(STUCK_SIGMAS * sigma, STUCK_MIN_FRACTION * float(full_scale))
+        hi, lo = nb.max(axis=0), nb.min(axis=0)
+        # (and by more than STUCK_SPREAD x its neighbours' own spread: a sharp image's texture has
+        # single-pixel peaks too, but not over a flat neighbourhood)
+        thr = np.maximum(thr, STUCK_SPREAD * (hi - lo))
+        stuck = (f - hi > thr) | (lo - f > thr)
+        stuck[0, :] = stuck[-1, :] = stuck[:, 0] = stuck[:, -1] = False   # (edge padding: not tested there)
+        self.rows, self.cols = np.nonzero(stuck)
+
+    def __len__(self) -> int:
+        return int(self.rows.size)
+
+    def __call__(self, frame: np.ndarray) -> np.ndarray:
+        if self.rows.size == 0:
+            return frame
+        r, c = self.rows, self.cols
+        nb = np.stack([frame[r + dy, c + dx] for dy, dx in self._OFFSETS])
+        out = frame.copy()
+        out[r, c] = np.median(nb, axis=0).astype(frame.dtype)
+        return out
+
+
 class Linearizer:
     """Undoes a recording's tone curve: raw frames to linear intensity (float32, same full scale).
 

@@ -24,7 +24,7 @@ from pipeline.progress import progress as progress_bar
 from pipeline.track.contact import (PREDICTION_SIGMA_PX, ContactHold, contact_velocity, crossing_slope,
                                     fuse_with_prediction, jump_limits, measure_contacts, project)
 from pipeline.track.drop import Circle, fit_drop, rough_drop
-from pipeline.track.image import Linearizer, frame_quality, make_normalizer, sample
+from pipeline.track.image import Linearizer, StuckPixels, frame_quality, make_normalizer, sample
 from pipeline.track.settings import TrackSettings
 from pipeline.track.strip import (MENISCUS_PX, REACQUIRE_WINDOWS, LOST_END_NODES, StripState, arc_length,
                                   lost_end_nodes, measure_rest, reacquire_end, resample, update_strip)
@@ -367,7 +367,13 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
     quality_at = len(warnings)   # the warnings on the later frames' quality go here, after the pass
 
     lin = (lambda img: img) if intensity_gamma in (None, 1.0) else Linearizer(full_scale, intensity_gamma)
-    f0 = lin(f0)
+    # sensor defects: single hot or dead pixels, found in the first usable frame, repaired in every frame
+    stuck = StuckPixels(f0, full_scale)
+    if len(stuck):
+        warnings.append(f"{len(stuck)} stuck pixel(s) (a single pixel brighter or darker than all 8 neighbours, "
+                        f"first at row {int(stuck.rows[0])}, column {int(stuck.cols[0])}) replaced by their "
+                        f"neighbours' median in every frame")
+    f0 = lin(stuck(f0))
     norm = make_normalizer(f0, full_scale, feature_px=0.6 * min(f0.shape))
     F0 = norm(f0)
     H, W = F0.shape
@@ -446,7 +452,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
                 usable[i], saturated[i] = frame_quality(img, full_scale)
                 if not usable[i]:
                     continue
-            F = F0 if i == first else norm(lin(img))
+            F = F0 if i == first else norm(lin(stuck(img)))
             del img
             # --- strip (predicted with the last motion)
             new = _track_strip(F, state, prev_nodes if contact_started else None, s, prev_contacts,
@@ -734,6 +740,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
         "polarity": "bright-on-dark" if norm.invert else "dark-on-bright",
         # the tone curve undone before measuring (None: the recording taken as linear)
         "intensity_gamma": None if intensity_gamma in (None, 1.0) else float(intensity_gamma),
+        "stuck_pixels": len(stuck),
     }
     return TrackResult(summary=summary, frames=frames_df, centerline=centerline_df)
 
