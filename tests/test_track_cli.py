@@ -176,3 +176,29 @@ def test_cli_reads_the_tone_curve_from_the_sidecar(recording, tmp_path):
     bad = tmp_path / "bad"
     assert main(["track", str(recording["video"]), "--out", str(bad), "--meta", str(side)]) != 0
     assert not bad.exists()
+
+
+@pytest.mark.parametrize("container", ["tiff", "png folder"])
+def test_12_bit_frames_in_a_16_bit_container(tmp_path, container):
+    """A camera's export of 12-bit frames as plain 16-bit TIFF pages or PNG files (values up to 4095, the
+    file saying 16 bit): the full scale is taken from the data (5 frames spread through it) and said in a
+    warning; with 65535 every frame looked blank ("all 30 frames are blank")."""
+    import cv2
+    import tifffile
+
+    sc, op = Scenario(n_frames=30), Optics(bit_depth=12)
+    frames = [np.asarray(f, np.uint16) for f in render_frames(sc, op, seed=3)]
+    assert max(int(f.max()) for f in frames) <= 4095
+    if container == "tiff":
+        video = tmp_path / "drop.tif"
+        tifffile.imwrite(video, np.stack(frames))
+    else:
+        video = tmp_path / "drop"
+        video.mkdir()
+        for i, f in enumerate(frames):
+            cv2.imwrite(str(video / f"frame{i:03d}.png"), f)
+    (tmp_path / "drop.json").write_text(json.dumps({"fps": sc.fps, "strip_length_mm": sc.strip_length_mm,
+                                                    "mm_per_px": sc.mm_per_px}))
+    res = track_recording(video)
+    assert abs(res.summary["drop_radius_mm"] / sc.drop_radius_mm - 1) < 0.002
+    assert any("taken as 12-bit data, full scale 4095" in w for w in res.summary["warnings"])

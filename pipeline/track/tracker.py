@@ -145,6 +145,14 @@ def track_recording(video_path: str | os.PathLike, meta: Any = None, settings: T
     with open_recording(video_path) as rec:
         n_decl = len(rec)
         full_scale = float((1 << int(rec.bit_depth)) - 1) if getattr(rec, "bit_depth", None) else None
+        if full_scale == 65535.0:
+            # a 16-bit container may hold 10-14-bit data (a camera's TIFF or PNG export of 12-bit frames):
+            # a full scale 16 times too large makes every frame look blank
+            eff = _data_full_scale(rec, n_decl)
+            if eff is not None and eff < full_scale:
+                warnings.append(f"the 16-bit frames never exceed {int(eff)} (5 frames checked): taken as "
+                                f"{int(eff).bit_length()}-bit data, full scale {int(eff)}")
+                full_scale = eff
         if m.fps is None and getattr(rec, "frame_rate", None):
             m.fps = float(rec.frame_rate)
         warnings += [str(w) for w in getattr(rec, "warnings", [])]
@@ -255,6 +263,25 @@ def _thickness_hint(strip_thickness_mm: float | None, mm_per_px: float | None) -
     if not strip_thickness_mm or strip_thickness_mm <= 0 or not mm_per_px:
         return None
     return float(strip_thickness_mm) / float(mm_per_px)
+
+
+def _data_full_scale(rec, n: int) -> float | None:
+    """``2**b - 1`` for the smallest b of 8, 10, 12, 14 holding every value of 5 frames spread through
+    the recording (None: none of them, or no frame readable)."""
+    mx = -1
+    if n <= 0:
+        return None
+    for i in sorted({int(round(x)) for x in np.linspace(0, n - 1, 5)}):
+        try:
+            mx = max(mx, int(np.asarray(rec.get_frame(i)).max()))
+        except Exception:  # an unreadable frame is reported by the tracking pass itself
+            continue
+    if mx <= 0:
+        return None
+    for bits in (8, 10, 12, 14):
+        if mx <= (1 << bits) - 1:
+            return float((1 << bits) - 1)
+    return None
 
 
 def _full_scale(frame: np.ndarray) -> float:
