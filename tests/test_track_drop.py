@@ -316,3 +316,29 @@ def test_stuck_pixels_found_and_repaired_without_touching_the_image():
     untouched = np.ones_like(clean, bool)
     untouched[sp.rows, sp.cols] = False
     assert np.array_equal(fixed[untouched], hot[untouched])
+
+
+def test_overlay_bands_only_for_a_drawn_bar(real_data):
+    """A bar is a band of 6 or more rows at the top or bottom, black (or white) over 30 % or more of
+    each row: a 14-row bar with text is found; two black rows at a sensor's edge, a saturated
+    background reaching over 15 % of the height, and real 12-bit frames are not."""
+    import cv2
+
+    from pipeline.io import open_recording
+    from pipeline.track.image import overlay_bands
+    rng = np.random.default_rng(0)
+    img = np.clip(rng.normal(200, 5, (192, 384)), 0, 255).astype(np.uint8)
+    bar = img.copy()
+    bar[-14:] = 0
+    cv2.putText(bar, "Frame 00012  10000 fps  1/20000 s", (4, 189), cv2.FONT_HERSHEY_PLAIN, 0.8, 255, 1)
+    assert overlay_bands(bar, 255) == (0, 14)
+    edge = img.copy()
+    edge[:2] = 0
+    assert overlay_bands(edge, 255) == (0, 0)
+    sat = img.copy()
+    sat[:60] = 255
+    assert overlay_bands(sat, 255) == (0, 0)
+    assert overlay_bands(img, 255) == (0, 0)
+    for name in ("ball_12bit.mraw", "beam.mraw", "cine_781.cine"):
+        with open_recording(real_data / name) as rec:
+            assert overlay_bands(rec.get_frame(0), (1 << rec.bit_depth) - 1) == (0, 0), name

@@ -330,3 +330,46 @@ def test_hot_pixels(preset):
     for key, limit in TARGETS.items():
         assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
     assert e["contact_missing"] == 0 and e["final_state_ok"]
+
+
+def _with_bar(frames, full_scale, where, rows=14):
+    """Frames with a camera's information bar burnt in: ``rows`` black rows at the top or bottom with
+    the frame number, rate and exposure in white text."""
+    import cv2
+    import numpy as np
+    out = []
+    for i, f in enumerate(frames):
+        g = np.asarray(f).copy()
+        h = g.shape[0]
+        sl = slice(0, rows) if where == "top" else slice(h - rows, h)
+        g[sl] = 0
+        y = rows - 3 if where == "top" else h - 3
+        cv2.putText(g, f"Frame {i:05d}  10000 fps  1/20000 s", (4, y), cv2.FONT_HERSHEY_PLAIN, 0.8, int(full_scale), 1)
+        out.append(g)
+    return out
+
+
+@pytest.mark.parametrize("preset, where", [("fold-open", "top"), ("fold-encapsulated", "top"),
+                                           ("fold-open", "bottom")])
+def test_burnt_in_information_bar(preset, where):
+    """A black bar with white text (frame number, rate, exposure) burnt into the top or bottom rows, as
+    camera software exports it: left out of the measurement (it had been taken for the strip at rest at
+    the bottom, "no strip found", and at the top it hid the drop, "no drop found"), with a warning; every
+    target holds and origin_px is where it is without the bar (the full frame's rows)."""
+    from pipeline.bench.track import _errors
+    from pipeline.synth import render_frames, truth_centerline, truth_frames, truth_summary
+    from pipeline.track import track_frames
+
+    sc, op = grid_point("backlit", preset, 3)
+    clean = list(render_frames(sc, op, seed=3))
+    kw = dict(fps=sc.fps, strip_length_mm=sc.strip_length_mm, mm_per_px=sc.mm_per_px, gravity_m_s2=sc.gravity_m_s2,
+              strip_thickness_mm=sc.strip_thickness_mm, full_scale=op.full_scale)
+    res = track_frames(_with_bar(clean, op.full_scale, where), **kw)
+    assert any("overlay bar" in w for w in res.summary["warnings"])
+    ref = track_frames(clean, **kw)
+    assert max(abs(a - b) for a, b in zip(res.summary["origin_px"], ref.summary["origin_px"])) < 0.05
+    tf = truth_frames(sc)
+    e = _errors(sc, op, res, tf, truth_centerline(sc), truth_summary(sc, tf, op))
+    for key, limit in TARGETS.items():
+        assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
+    assert e["contact_missing"] == 0 and e["final_state_ok"]

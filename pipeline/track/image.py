@@ -65,6 +65,46 @@ def _affine_map(frame, gain, offset):
     return out
 
 
+#: an overlay band (a camera's information bar burnt into the frames, at the top or bottom) is at most
+#: this fraction of the frame's height, every row of it black (0) or white (full scale) over at least
+#: OVERLAY_UNIFORM of its pixels (the bar; text on it), the same value in every row
+OVERLAY_MAX_FRACTION = 0.15
+OVERLAY_UNIFORM = 0.3
+#: ... and at least this many rows (a line of text; a row or two of zeros at a sensor's edge is not one)
+OVERLAY_MIN_ROWS = 6
+
+
+def overlay_bands(frame: np.ndarray, full_scale: float) -> tuple[int, int]:
+    """Rows (top, bottom) of a raw frame that are an overlay bar, 0 where none.
+
+    A recorded image has noise: its rows do not hold exactly 0 or exactly
+    the full scale over ``OVERLAY_UNIFORM`` of their pixels, except where it
+    is clipped (a saturated or black background, which reaches beyond
+    ``OVERLAY_MAX_FRACTION`` of the height: not taken).  A band of such rows
+    at the top or the bottom, all of the same value, is a bar drawn over the
+    image (frame number, rate, time in text on it), when it is
+    ``OVERLAY_MIN_ROWS`` rows or more.
+    """
+    h, w = frame.shape
+    lim = int(OVERLAY_MAX_FRACTION * h)
+
+    def band(rows):
+        n, v0 = 0, None
+        for r in rows:
+            row = frame[r]
+            k0 = np.count_nonzero(row == 0)
+            k1 = np.count_nonzero(row >= full_scale)
+            v, k = (0, k0) if k0 >= k1 else (1, k1)
+            if k < OVERLAY_UNIFORM * w or (v0 is not None and v != v0):
+                break
+            v0, n = v, n + 1
+            if n > lim:
+                return 0
+        return n if n >= OVERLAY_MIN_ROWS else 0
+
+    return band(range(h)), band(range(h - 1, -1, -1))
+
+
 #: a stuck (hot or dead) pixel departs from all 8 neighbours, the same way, by at least this many
 #: noise sigmas and STUCK_MIN_FRACTION of the full range (a blurred image has no such single pixel)
 STUCK_SIGMAS = 8.0

@@ -24,7 +24,8 @@ from pipeline.progress import progress as progress_bar
 from pipeline.track.contact import (PREDICTION_SIGMA_PX, ContactHold, contact_velocity, crossing_slope,
                                     fuse_with_prediction, jump_limits, measure_contacts, project)
 from pipeline.track.drop import Circle, fit_drop, rough_drop
-from pipeline.track.image import Linearizer, StuckPixels, frame_quality, make_normalizer, sample
+from pipeline.track.image import (Linearizer, StuckPixels, frame_quality, make_normalizer, overlay_bands,
+                                  sample)
 from pipeline.track.settings import TrackSettings
 from pipeline.track.strip import (MENISCUS_PX, REACQUIRE_WINDOWS, LOST_END_NODES, StripState, arc_length,
                                   lost_end_nodes, measure_rest, reacquire_end, resample, update_strip)
@@ -395,6 +396,16 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
 
     lin = (lambda img: img) if intensity_gamma in (None, 1.0) else Linearizer(full_scale, intensity_gamma)
     # sensor defects: single hot or dead pixels, found in the first usable frame, repaired in every frame
+    # an information bar burnt into the frames (top or bottom rows of one value, text on it) is left out:
+    # every frame is cropped to the rows below and above it (origin_px stays in the full frame's rows)
+    top, bot = overlay_bands(f0, full_scale)
+    if top or bot:
+        where = " and ".join(x for x in (f"rows 0-{top - 1} at the top" if top else "",
+                                        f"the {bot} bottom rows" if bot else "") if x)
+        warnings.append(f"an overlay bar ({where}: black or white over most of each row, as a camera's "
+                        f"burnt-in information) is left out of the measurement")
+    crop = (lambda img: img) if not (top or bot) else (lambda img: img[top:img.shape[0] - bot])
+    f0 = crop(f0)
     stuck = StuckPixels(f0, full_scale)
     if len(stuck):
         warnings.append(f"{len(stuck)} stuck pixel(s) (a single pixel brighter or darker than all 8 neighbours, "
@@ -479,7 +490,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
                 usable[i], saturated[i] = frame_quality(img, full_scale)
                 if not usable[i]:
                     continue
-            F = F0 if i == first else norm(lin(stuck(img)))
+            F = F0 if i == first else norm(lin(stuck(crop(img))))
             del img
             # --- strip (predicted with the last motion)
             new = _track_strip(F, state, prev_nodes if contact_started else None, s, prev_contacts,
@@ -742,7 +753,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
         "final_state": final_state,
         "encapsulation": enc,
         "mm_per_px": mm_per_px,
-        "origin_px": [float(x00), float(y00)],
+        "origin_px": [float(x00), float(y00 + top)],
         "image_axes": "origin_px = (column, row) of the strip's left end in the first frame, pixel centres at "
                       "integers, rows down; x_mm = (column - origin_px[0]) * mm_per_px, "
                       "z_mm = -(row - origin_px[1]) * mm_per_px",
