@@ -23,7 +23,7 @@ from numba import njit
 from scipy.spatial import cKDTree
 
 from pipeline.track.drop import fit_circle_robust
-from pipeline.track.image import bilinear_at, sample
+from pipeline.track.image import bilinear_at, bilinear_inside, sample
 from pipeline.track.strip import MENISCUS_PX, arc_length, tangents_normals
 
 
@@ -139,15 +139,8 @@ def _rays_kernel(feature, sx, sy, cos_a, sin_a, band, level, radii, step, clear_
         for j in range(k):
             x = sx + cos_a[i] * radii[j]
             y = sy + sin_a[i] * radii[j]
-            if inner:
-                # (no border cases on this ray: inlined)
-                xi = int(x)
-                yi = int(y)
-                fx = x - xi
-                fy = y - yi
-                a = feature[yi, xi] + (feature[yi, xi + 1] - feature[yi, xi]) * fx
-                b = feature[yi + 1, xi] + (feature[yi + 1, xi + 1] - feature[yi + 1, xi]) * fx
-                prof[j] = sign * (a + (b - a) * fy)
+            if inner:   # (no border cases on this ray)
+                prof[j] = sign * bilinear_inside(feature, x, y)
             else:
                 prof[j] = sign * bilinear_at(feature, x, y, np.float32(0.0))
             ix = min(max(int(np.floor(x + 0.5)), 0), w - 1)

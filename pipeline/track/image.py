@@ -309,18 +309,25 @@ def sample(img: np.ndarray, x: np.ndarray, y: np.ndarray, fill: float = np.nan) 
 
 
 @njit(cache=True, inline="always")
+def bilinear_inside(img, x, y):
+    """Bilinear sample of ``img`` at (x, y) with ``0 <= x < W - 1`` and ``0 <= y < H - 1`` (not
+    checked: the caller knows, e.g. for a whole segment inside the image)."""
+    x0 = int(x)
+    y0 = int(y)
+    fx = x - x0
+    fy = y - y0
+    a = img[y0, x0] + (img[y0, x0 + 1] - img[y0, x0]) * fx
+    b = img[y0 + 1, x0] + (img[y0 + 1, x0 + 1] - img[y0 + 1, x0]) * fx
+    return a + (b - a) * fy
+
+
+@njit(cache=True, inline="always")
 def bilinear_at(img, x, y, fill):
     """Bilinear sample of ``img`` at (x, y) for compiled kernels; as :func:`sample`
     (pixels outside the image count as ``fill``)."""
     h, w = img.shape
     if x >= 0.0 and y >= 0.0 and x < w - 1 and y < h - 1:
-        x0 = int(x)
-        y0 = int(y)
-        fx = x - x0
-        fy = y - y0
-        a = img[y0, x0] + (img[y0, x0 + 1] - img[y0, x0]) * fx
-        b = img[y0 + 1, x0] + (img[y0 + 1, x0 + 1] - img[y0 + 1, x0]) * fx
-        return a + (b - a) * fy
+        return bilinear_inside(img, x, y)
     if not (x > -1.0 and x < w and y > -1.0 and y < h):
         return fill
     x0 = int(np.floor(x))

@@ -24,7 +24,7 @@ import numpy as np
 from numba import njit
 from scipy.ndimage import median_filter
 
-from pipeline.track.image import bilinear_at, sample
+from pipeline.track.image import bilinear_at, bilinear_inside, sample
 
 
 @dataclass
@@ -151,15 +151,7 @@ def _normal_profiles(feature, nodes, normals, u):
         if min(xa, xb) >= 0.0 and min(ya, yb) >= 0.0 and max(xa, xb) < w - 1 and max(ya, yb) < h - 1:
             # the whole profile inside the image (a segment: its ends are): no border cases
             for j in range(k):
-                x = x0 + nx * u[j]
-                y = y0 + ny * u[j]
-                xi = int(x)
-                yi = int(y)
-                fx = x - xi
-                fy = y - yi
-                a = feature[yi, xi] + (feature[yi, xi + 1] - feature[yi, xi]) * fx
-                b = feature[yi + 1, xi] + (feature[yi + 1, xi + 1] - feature[yi + 1, xi]) * fx
-                prof[i, j] = a + (b - a) * fy
+                prof[i, j] = bilinear_inside(feature, x0 + nx * u[j], y0 + ny * u[j])
         else:
             for j in range(k):
                 prof[i, j] = bilinear_at(feature, x0 + nx * u[j], y0 + ny * u[j], np.float32(0.0))
