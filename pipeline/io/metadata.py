@@ -31,6 +31,14 @@ EXTRA_KEYS = ("intensity_gamma",)
 ALL_KEYS = META_KEYS + EXTRA_KEYS
 #: accepted range of intensity_gamma
 GAMMA_RANGE = (0.2, 5.0)
+def check_intensity_gamma(value: float | None, where: str | None) -> float | None:
+    """``value`` when None or within GAMMA_RANGE, else ParameterError naming ``where``."""
+    if value is not None and not (isinstance(value, (int, float)) and GAMMA_RANGE[0] <= value <= GAMMA_RANGE[1]):
+        raise ParameterError(f"intensity_gamma must lie in [{GAMMA_RANGE[0]:g}, {GAMMA_RANGE[1]:g}] (stored = "
+                             f"linear ** gamma), got {value!r}", where)
+    return value
+
+
 DEFAULTS = {"liquid_density_kg_m3": 998.0, "surface_tension_n_m": 0.072, "gravity_m_s2": 9.81}
 #: Manifest columns that are not metadata (accepted in overrides without a warning).
 MANIFEST_KEYS = frozenset({"id", "video", "series", "notes", "note", "comment", "comments"})
@@ -121,10 +129,7 @@ class RecordingMeta:
             if v is None and key in DEFAULTS:
                 v = DEFAULTS[key]
             object.__setattr__(self, key, v)
-        g = self.intensity_gamma
-        if g is not None and not (GAMMA_RANGE[0] <= g <= GAMMA_RANGE[1]):
-            raise ParameterError(f"intensity_gamma must lie in [{GAMMA_RANGE[0]:g}, {GAMMA_RANGE[1]:g}] (stored = "
-                                 f"linear ** gamma), got {g:g}", where)
+        check_intensity_gamma(self.intensity_gamma, where)
         if self.strip_length_mm is None:
             raise ParameterError("strip_length_mm is required (the strip length L in mm); give it in the "
                                  "sidecar JSON, with --meta FILE, or as a manifest column", where)

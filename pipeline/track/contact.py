@@ -24,7 +24,7 @@ from scipy.spatial import cKDTree
 
 from pipeline.track.drop import fit_circle_robust
 from pipeline.track.image import bilinear_at, bilinear_inside, sample
-from pipeline.track.strip import MENISCUS_PX, arc_length, tangents_normals
+from pipeline.track.strip import MENISCUS_PX, _arc_length, _tangents_normals, arc_length, tangents_normals
 
 
 @dataclass
@@ -614,45 +614,16 @@ def crossing_slope(circle: tuple[float, float, float], nodes: np.ndarray, half: 
 
 @njit(cache=True)
 def _crossing_slope(nodes, cx, cy, cr, half, s0, window):
-    m = nodes.shape[0]
-    s = np.zeros(m)
-    for i in range(1, m):
-        s[i] = s[i - 1] + np.hypot(nodes[i, 0] - nodes[i - 1, 0], nodes[i, 1] - nodes[i - 1, 1])
-    n = 0
-    sx = 0.0
-    sg = 0.0
-    for i in range(m):
-        if abs(s[i] - s0) <= window:
-            n += 1
-    if n < 3:
+    s = _arc_length(nodes)
+    _, q = _tangents_normals(nodes)
+    sel = np.flatnonzero(np.abs(s - s0) <= window)
+    if sel.size < 3:
         return np.nan
-    xs = np.empty(n)
-    gs = np.empty(n)
-    c = 0
-    for i in range(m):
-        if abs(s[i] - s0) > window:
-            continue
-        # the wet face: the centreline offset by half along the (upper-face) normal
-        a = i - 1 if i > 0 else 0
-        b = i + 1 if i < m - 1 else m - 1
-        tx = nodes[b, 0] - nodes[a, 0]
-        ty = nodes[b, 1] - nodes[a, 1]
-        nt = max(np.hypot(tx, ty), 1e-12)
-        fx = nodes[i, 0] + half * ty / nt
-        fy = nodes[i, 1] - half * tx / nt
-        xs[c] = s[i]
-        gs[c] = np.hypot(fx - cx, fy - cy) - cr
-        sx += xs[c]
-        sg += gs[c]
-        c += 1
-    mx = sx / n
-    mg = sg / n
-    num = 0.0
-    den = 0.0
-    for i in range(n):
-        num += (xs[i] - mx) * (gs[i] - mg)
-        den += (xs[i] - mx) ** 2
-    return num / den
+    xs = s[sel]
+    # the wet face: the centreline offset by half along the (upper-face) normal
+    gs = np.hypot(nodes[sel, 0] + half * q[sel, 0] - cx, nodes[sel, 1] + half * q[sel, 1] - cy) - cr
+    x = xs - xs.mean()
+    return (x * (gs - gs.mean())).sum() / (x * x).sum()
 
 
 def fuse_with_prediction(measured: float, predicted: float, slope: float, sigma_pred: float) -> float:

@@ -61,18 +61,8 @@ def fit_circle_algebraic(x: np.ndarray, y: np.ndarray) -> tuple[float, float, fl
     -------
     (xc, yc, r) : floats, px
     """
-    mx, my = x.mean(), y.mean()
-    u, v = x - mx, y - my
-    a = np.column_stack([u, v, np.ones_like(u)])
-    b = u * u + v * v
-    ata = a.T @ a
-    if abs(np.linalg.det(ata)) < 1e-12:
-        sol, *_ = np.linalg.lstsq(a, b, rcond=None)
-    else:
-        sol = np.linalg.solve(ata, a.T @ b)
-    xc, yc = sol[0] / 2, sol[1] / 2
-    r = np.sqrt(max(sol[2] + xc * xc + yc * yc, 1e-12))
-    return float(xc + mx), float(yc + my), float(r)
+    xc, yc, r = _kasa(np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(y, dtype=np.float64))
+    return float(xc), float(yc), float(r)
 
 
 def fit_circle_geometric(x: np.ndarray, y: np.ndarray, start: tuple[float, float, float],
@@ -149,7 +139,7 @@ def fit_circle_robust(x: np.ndarray, y: np.ndarray, outlier_sigma: float = 3.0,
 
 @njit(cache=True)
 def _kasa(x, y):
-    """Kasa algebraic circle fit (as :func:`fit_circle_algebraic`)."""
+    """Kasa algebraic circle fit (see :func:`fit_circle_algebraic`)."""
     n = x.size
     mx = x.mean()
     my = y.mean()

@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline.errors import InputError, MeasurementError, ParameterError, PipelineError
-from pipeline.io.metadata import GAMMA_RANGE
+from pipeline.io.metadata import check_intensity_gamma
 from pipeline.geometry import angle_swept, classify, encapsulation_of, polygon_centroid, shoelace, wet_polyline
 from pipeline.outputs import atomic_output_dir, write_json
 from pipeline.progress import progress as progress_bar
@@ -368,10 +368,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
                                "and after impact)", source)
     if mm_per_px is None and not strip_length_mm:
         raise ParameterError("neither mm_per_px nor strip_length_mm is given: no scale", source)
-    if intensity_gamma is not None and not (isinstance(intensity_gamma, (int, float))
-                                            and GAMMA_RANGE[0] <= intensity_gamma <= GAMMA_RANGE[1]):
-        raise ParameterError(f"intensity_gamma must lie in [{GAMMA_RANGE[0]:g}, {GAMMA_RANGE[1]:g}], got "
-                             f"{intensity_gamma!r}", source)
+    check_intensity_gamma(intensity_gamma, source)
     s = settings
 
     # ---------------------------------------------------------------- set-up
@@ -394,8 +391,6 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
         warnings.append(f"frames 0-{first - 1} are blank; tracking starts at frame {first}")
     quality_at = len(warnings)   # the warnings on the later frames' quality go here, after the pass
 
-    lin = (lambda img: img) if intensity_gamma in (None, 1.0) else Linearizer(full_scale, intensity_gamma)
-    # sensor defects: single hot or dead pixels, found in the first usable frame, repaired in every frame
     # an information bar burnt into the frames (top or bottom rows of one value, text on it) is left out:
     # every frame is cropped to the rows below and above it (origin_px stays in the full frame's rows)
     top, bot = overlay_bands(f0, full_scale)
@@ -404,14 +399,20 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
                                         f"the {bot} bottom rows" if bot else "") if x)
         warnings.append(f"an overlay bar ({where}: black or white over most of each row, as a camera's "
                         f"burnt-in information) is left out of the measurement")
-    crop = (lambda img: img) if not (top or bot) else (lambda img: img[top:img.shape[0] - bot])
-    f0 = crop(f0)
-    stuck = StuckPixels(f0, full_scale)
+    # sensor defects: single hot or dead pixels, found in the first usable frame, repaired in every frame
+    stuck = StuckPixels(f0[top:f0.shape[0] - bot], full_scale)
     if len(stuck):
         warnings.append(f"{len(stuck)} stuck pixel(s) (a single pixel brighter or darker than all 8 neighbours, "
                         f"first at row {int(stuck.rows[0])}, column {int(stuck.cols[0])}) replaced by their "
                         f"neighbours' median in every frame")
-    f0 = lin(stuck(f0))
+    lin = None if intensity_gamma in (None, 1.0) else Linearizer(full_scale, intensity_gamma)
+
+    def prepare(img):
+        """A raw frame cropped to the image, its stuck pixels repaired, linearised."""
+        img = stuck(img[top:img.shape[0] - bot])
+        return img if lin is None else lin(img)
+
+    f0 = prepare(f0)
     norm = make_normalizer(f0, full_scale, feature_px=0.6 * min(f0.shape))
     F0 = norm(f0)
     H, W = F0.shape
@@ -490,7 +491,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
                 usable[i], saturated[i] = frame_quality(img, full_scale)
                 if not usable[i]:
                     continue
-            F = F0 if i == first else norm(lin(stuck(crop(img))))
+            F = F0 if i == first else norm(prepare(img))
             del img
             # --- strip (predicted with the last motion)
             new = _track_strip(F, state, prev_nodes if contact_started else None, s, prev_contacts,
