@@ -122,7 +122,8 @@ def test_fold_presets_final_state_by_construction():
     t_end = (enc.n_frames - 1) / enc.fps
     assert enc.fold_angle(t_end) == pytest.approx(enc.final_fold_angle)
     ends = enc.centerline_mm(t_end, np.array([0.0, enc.strip_length_mm]))
-    assert ends[0, 0] == pytest.approx(ends[1, 0], abs=1e-9)       # the tips meet above the drop
+    # the tips meet above the drop, side by side: one strip thickness apart (self-contact)
+    assert ends[1, 0] - ends[0, 0] == pytest.approx(enc.strip_thickness_mm, rel=1e-6)
     assert ends[0, 1] == pytest.approx(ends[1, 1], abs=1e-9) and ends[0, 1] > 2 * enc.drop_radius_mm
     assert enc.final_encapsulation < 0.6 and enc.final_state_truth == "open"
     op = Scenario(fold="open")
@@ -299,24 +300,83 @@ def test_strip_profile_is_centred_on_the_truth_centreline(fold):
     assert np.all(np.abs(width - h_px) < 0.08)
 
 
+def _crossing_history(phi_deg: float = 4.0) -> Scenario:
+    """The closing fold with each dry arm turned a further ``phi_deg`` (scaled with the fold's progress)
+    about its contact line, so that in the last frames the tips cross: a given history (a simulation
+    without self-contact draws that)."""
+    ref = Scenario(fold="closing")
+    times = np.arange(ref.n_frames) / ref.fps
+    s = np.linspace(0.0, ref.strip_length_mm, 401)
+    xz, cl, cr = [], [], []
+    for t in times:
+        c = ref.centerline_mm(t, s)
+        s1, s2 = ref.contacts_mm(t)
+        if np.isfinite(s1):
+            phi = math.radians(phi_deg) * ref.fold_angle(t) / ref.final_fold_angle
+            for sel, s_c, sgn in ((s < s1, s1, -1.0), (s > s2, s2, 1.0)):
+                p = np.array([np.interp(s_c, s, c[:, 0]), np.interp(s_c, s, c[:, 1])])
+                a = sgn * phi   # the left arm turns clockwise (inward), the right one anticlockwise
+                rot = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+                c[sel] = p + (c[sel] - p) @ rot.T
+        xz.append(c)
+        cl.append(s1)
+        cr.append(s2)
+    return Scenario.from_centerlines(times, s, np.stack(xz), np.array(cl), np.array(cr), final_state="open",
+                                     drop_radius_mm=ref.drop_radius_mm, impact_velocity_m_s=ref.impact_velocity_m_s,
+                                     fps=ref.fps, impact_time_s=ref.impact_time_s)
+
+
+def test_closing_arms_touch_and_stop():
+    """Self-contact of the closing fold: its straight dry arms close until their centrelines come one
+    strip thickness apart (their faces touch), and no further, in every frame; an asymmetric wet zone
+    (one arm longer) stops where the shorter arm's tip meets the longer arm's face."""
+    for sc in (Scenario(fold="closing"), Scenario(fold="closing", contact_asymmetry=0.3),
+               Scenario(fold="closing", fold_angle_deg=150.0)):
+        h = sc.strip_thickness_mm
+        s = np.linspace(0.0, sc.strip_length_mm, 4001)
+        gaps = []
+        for k in [*range(0, sc.n_frames - 1, 3), sc.n_frames - 1]:
+            t = k / sc.fps
+            s1, s2 = sc.contacts_mm(t)
+            if not np.isfinite(s1):
+                continue
+            xz = sc.centerline_mm(t, s)
+            left, right = xz[s < s1 - 1e-9], xz[s > s2 + 1e-9]
+            gaps.append(np.min(np.linalg.norm(left[:, None, :] - right[None, ::4, :], axis=2)))
+        gaps = np.array(gaps)
+        assert gaps.min() >= h - 2e-3            # never closer than a thickness (sampling: 2 um)
+        assert gaps[-1] <= h + 2e-3              # in contact at the end
+    # the tips of the symmetric fold: a thickness apart and at one height
+    sc = Scenario(fold="closing", fold_angle_deg=150.0)   # asked past contact: it stops at contact
+    t_end = (sc.n_frames - 1) / sc.fps
+    assert math.degrees(sc.fold_angle(t_end)) < 110.0
+    ends = sc.centerline_mm(t_end, np.array([0.0, sc.strip_length_mm]))
+    assert np.hypot(*(ends[1] - ends[0])) == pytest.approx(sc.strip_thickness_mm, rel=1e-6)
+
+
 def test_strip_parts_overlapping_in_the_view_are_opaque():
-    """The closing fold's arm tips meet on the wet zone's axis, so the two arms overlap there in the
-    view.  The strip is painted as the union of its parts: the overlap is as dark as the strip (an
-    even-odd fill of the one strip polygon leaves it empty, the background showing between the tips)."""
-    sc = Scenario(fold="closing")
+    """A given history whose arm tips cross over the drop (_crossing_history), so the two arms overlap
+    there in the view.  The strip is painted as the union of its parts: the overlap is as dark as the
+    strip (an even-odd fill of the one strip polygon leaves it empty, the background showing between
+    the tips)."""
+    sc = _crossing_history()
     op = CLEAN.replace(support="none")
     k = sc.n_frames - 1
     img = Renderer(sc, op).ideal(k)
     cl = truth_centerline(sc)
     g = cl[cl.frame == k]
     s, xz = g.s_mm.to_numpy(), g[["x_mm", "z_mm"]].to_numpy()
-    # 1.5 thicknesses in from each tip (clear of the end caps) the arms' centrelines are still
-    # closer than a thickness: the point half-way between them lies inside both arms
+    # where the arms cross (the closest pair of points of the two arms, 1.5 thicknesses or more from
+    # the tips, clear of the end caps) the point half-way between them lies inside both arms
     d = 1.5 * sc.strip_thickness_mm
-    a = np.array([np.interp(d, s, xz[:, k_]) for k_ in (0, 1)])
-    b = np.array([np.interp(s[-1] - d, s, xz[:, k_]) for k_ in (0, 1)])
-    assert np.hypot(*(a - b)) < 0.7 * sc.strip_thickness_mm
-    px, py = _to_px(sc, 0.5 * (a + b))
+    a_s = s[(s > d) & (s < 0.3 * s[-1])]
+    b_s = s[(s < s[-1] - d) & (s > 0.7 * s[-1])]
+    A = np.column_stack([np.interp(a_s, s, xz[:, 0]), np.interp(a_s, s, xz[:, 1])])
+    B = np.column_stack([np.interp(b_s, s, xz[:, 0]), np.interp(b_s, s, xz[:, 1])])
+    dist = np.linalg.norm(A[:, None, :] - B[None, :, :], axis=2)
+    i, j = np.unravel_index(np.argmin(dist), dist.shape)
+    assert dist[i, j] < 0.3 * sc.strip_thickness_mm
+    px, py = _to_px(sc, 0.5 * (A[i] + B[j]))
     dark = darkness(map_coordinates(img, [[py], [px]], order=1)[0], op.background_level)
     full = 1 - op.strip_level / op.background_level
     assert dark == pytest.approx(full, abs=0.05 * full)

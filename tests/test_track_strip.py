@@ -336,11 +336,12 @@ def test_bridge_follows_a_gently_curved_arm_and_leaves_short_or_open_runs():
     assert np.array_equal(bridge_hidden(nodes, at_end, np.ones(len(nodes), bool), span=6), nodes)
 
 
-@pytest.mark.parametrize("gap, expect", [(5.0, True), (8.5, False)])
+@pytest.mark.parametrize("gap, expect", [(5.0, True), (7.5, True), (8.5, False)])
 def test_self_touching_marks_arms_lying_against_each_other(gap, expect):
     """A hairpin with straight arms ``gap`` px apart (centreline to centreline, strip 4 px): the arms
-    touch within thickness + 2 px; the bend, where the chain is near itself only along its length,
-    does not count."""
+    touch within thickness + 4 px (TOUCH_MARGIN_PX: at 7.5 px the 3.5 px gap between their faces,
+    blurred, no longer reaches the background); the bend, where the chain is near itself only along
+    its length, does not count."""
     r = 0.5 * gap
     arm = np.arange(60.0, 0.0, -1.0)
     upper = np.column_stack([arm, np.full(arm.size, 100 - r)])

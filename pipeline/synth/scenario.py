@@ -41,6 +41,25 @@ PRESETS = {
 }
 
 
+def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    ab = b - a
+    w = float(np.dot(p - a, ab)) / max(float(np.dot(ab, ab)), 1e-300)
+    return float(np.hypot(*(p - (a + min(max(w, 0.0), 1.0) * ab))))
+
+
+def _segment_distance(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> float:
+    """Shortest distance between the plane segments a0-a1 and b0-b1 (0 where they cross)."""
+    def cross(o, p, q):
+        return (p[0] - o[0]) * (q[1] - o[1]) - (p[1] - o[1]) * (q[0] - o[0])
+
+    d1, d2 = cross(b0, b1, a0), cross(b0, b1, a1)
+    d3, d4 = cross(a0, a1, b0), cross(a0, a1, b1)
+    if d1 * d2 < 0 and d3 * d4 < 0:
+        return 0.0
+    return min(_point_segment_distance(a0, b0, b1), _point_segment_distance(a1, b0, b1),
+               _point_segment_distance(b0, a0, a1), _point_segment_distance(b1, a0, a1))
+
+
 def _positive(name: str, value: float) -> None:
     if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
         raise ParameterError(f"{name} must be a positive number, got {value!r}", source="synth scenario")
@@ -168,15 +187,16 @@ class Scenario:
         Area of the liquid in the image plane; None: pi R^2.
     fold : str
         "none" (flat strip), "open", "wrap" (the wet zone wraps the drop) or
-        "closing" (straight dry arms closing over the drop, the wet zone
-        staying at the bottom: open by the shared rule) (prescribed
+        "closing" (straight dry arms closing over the drop until they touch,
+        the wet zone staying at the bottom: open by the shared rule) (prescribed
         folding), or "given" (a :class:`CenterlineHistory`, see
         :meth:`from_centerlines`).  The fold's name does not set the final
         state: see :attr:`final_state_truth`.
     fold_angle_deg : float or None
         Final tangent angle at the contact lines (prescribed folds); None: 55
         degrees for "open", :data:`WRAP_ANGLE_DEG` for "wrap", the angle at
-        which the arm tips meet for "closing".
+        which the arms touch in the last frame for "closing".  The "closing"
+        arms never close past contact (:meth:`contact_angle`).
     fold_start_s, fold_duration_s : float
         The fold angle rises smoothly (smoothstep) from 0 after
         impact + fold_start_s, over fold_duration_s.
@@ -304,10 +324,10 @@ class Scenario:
             meet = math.degrees(self._tips_meet_angle())
             if self.fold == "open" and self.fold_angle_deg >= meet:
                 raise ParameterError(f"fold 'open' with fold_angle_deg {self.fold_angle_deg} closes the strip "
-                                     f"(the arm tips meet at {meet:.1f} degrees)", source=src)
+                                     f"(the arms touch at {meet:.1f} degrees)", source=src)
             if self.fold == "closing" and self.fold_angle_deg < meet:
                 raise ParameterError(f"fold 'closing' with fold_angle_deg {self.fold_angle_deg} leaves the "
-                                     f"strip open (the arm tips meet at {meet:.1f} degrees)", source=src)
+                                     f"strip open (the arms touch at {meet:.1f} degrees)", source=src)
         if self.fold == "wrap":
             self._check_wrap(src)
         col0, row0 = self.origin_px
@@ -489,7 +509,7 @@ class Scenario:
         """Final arm tangent angle of a prescribed fold, rad (0 for a flat strip).
 
         For "closing" without ``fold_angle_deg``: the angle at which the
-        (shorter) arm's tip reaches the wet zone's axis in the last frame.
+        arms touch in the last frame (:meth:`contact_angle`).
         """
         if self.fold in ("none", "given"):
             return 0.0
@@ -502,24 +522,48 @@ class Scenario:
         return self._tips_meet_angle()
 
     def _tips_meet_angle(self) -> float:
-        """Arm angle at which the tip of the shorter arm reaches the wet zone's axis."""
-        d = self.delta_mm((self.n_frames - 1) / self.fps)  # the spreading in the last frame
-        sc, a = self.impact_s_mm, self.contact_asymmetry
-        s1, s2 = sc - d * (1 - a) / 2, sc + d * (1 + a) / 2
-        arm = min(s1, self.strip_length_mm - s2)
-        half = d / 2
+        """Arm angle at which the closing arms come into contact in the last frame, rad (see :meth:`contact_angle`)."""
+        return self.contact_angle((self.n_frames - 1) / self.fps)
 
-        def f(th):
-            return (half / th) * math.sin(th) + arm * math.cos(th)
+    def _arm_segments(self, th: float, s1: float, s2: float) -> tuple[np.ndarray, np.ndarray]:
+        """The two straight dry arms' centrelines at arm angle th, ((base, tip) of the left, of the right), mm."""
+        sm, half = 0.5 * (s1 + s2), 0.5 * (s2 - s1)
+        r = half / th
+        bz = r * (1.0 - math.cos(th))
+        bx = r * math.sin(th)
+        c, s = math.cos(th), math.sin(th)
+        left = np.array([[sm - bx, bz], [sm - bx - s1 * c, bz + s1 * s]])
+        a2 = self.strip_length_mm - s2
+        right = np.array([[sm + bx, bz], [sm + bx + a2 * c, bz + a2 * s]])
+        return left, right
+
+    def contact_angle(self, t: float) -> float:
+        """Arm angle at which the "closing" fold's straight dry arms touch at time t, rad.
+
+        Self-contact: the two arms' centrelines (straight segments from the
+        contact lines to the tips) come within one strip thickness of each
+        other (their faces touch).  Found by bisection on (pi/2, pi); pi if
+        they never touch (arms too short) or before impact.
+        """
+        s1, s2 = self.contacts_mm(t)
+        if not np.isfinite(s1):
+            return math.pi
+        h = self.strip_thickness_mm
+
+        def gap(th):
+            a, b = self._arm_segments(th, s1, s2)
+            return _segment_distance(a[0], a[1], b[0], b[1]) - h
 
         lo, hi = math.pi / 2, math.pi - 1e-9
-        for _ in range(100):
+        if gap(hi) > 0:
+            return math.pi
+        for _ in range(60):
             mid = 0.5 * (lo + hi)
-            if f(mid) > 0:
+            if gap(mid) > 0:
                 lo = mid
             else:
                 hi = mid
-        return 0.5 * (lo + hi)
+        return lo
 
     # ------------------------------------------------------------ kinematics
     def delta_mm(self, t: float) -> float:
@@ -564,7 +608,10 @@ class Scenario:
             return 0.0
         u = (t - self.impact_time_s - self.fold_start_s) / self.fold_duration_s
         u = min(max(u, 0.0), 1.0)
-        return th * u * u * (3.0 - 2.0 * u)
+        th = th * u * u * (3.0 - 2.0 * u)
+        if self.fold == "closing" and th > math.pi / 2:
+            th = min(th, self.contact_angle(t))   # the arms touch: they close no further
+        return th
 
     def centerline_mm(self, t: float, s: np.ndarray) -> np.ndarray:
         """Strip centreline at time t at arc lengths s (shape (n,)), returns (n, 2) mm."""

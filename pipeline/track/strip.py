@@ -834,7 +834,8 @@ def _median(x: np.ndarray) -> float:
 
 
 def find_ends(feature: np.ndarray, nodes: np.ndarray, level: float, search: float,
-              step: float = 0.25, end_levels: tuple[float, float] | None = None) -> tuple[float, float]:
+              step: float = 0.25, end_levels: tuple[float, float] | None = None,
+              clear: bool = False) -> tuple[float, ...]:
     """How far each end of the line lies beyond the chain's end nodes, px.
 
     Samples along the tangent from a few px inside each end to ``search`` px
@@ -853,14 +854,21 @@ def find_ends(feature: np.ndarray, nodes: np.ndarray, level: float, search: floa
         ``level``) to tell whether the end stands clear, and it replaces
         ``level`` where the end does not.
 
+    clear : bool
+        Also return, for each end, whether it stands clear against the
+        background (dark line inside it, background beyond).
+
     Returns
     -------
     (ext_left, ext_right) : floats, px (negative: the end is inside the chain)
+        With ``clear``: (ext_left, ext_right, clear_left, clear_right).
     """
     el = end_levels[0] if end_levels is not None else np.nan
     er = end_levels[1] if end_levels is not None else np.nan
     nodes = np.ascontiguousarray(nodes, dtype=np.float64)
     ext = _find_ends_kernel(feature, nodes, float(level), float(search), float(step), float(el), float(er))
+    if clear:
+        return float(ext[0]), float(ext[1]), bool(ext[2]), bool(ext[3])
     return float(ext[0]), float(ext[1])
 
 
@@ -870,7 +878,7 @@ def _find_ends_kernel(feature, nodes, level, search, step, end_level_l, end_leve
     n_u = int(np.ceil((search + 12.0) / step))
     u = -6.0 + np.arange(n_u) * step
     vals = np.empty(n_u, np.float32)
-    res = np.zeros(2)
+    res = np.zeros(4)
     m = nodes.shape[0]
     for k in range(2):
         if k == 0:
@@ -893,6 +901,7 @@ def _find_ends_kernel(feature, nodes, level, search, step, end_level_l, end_leve
         local = np.median(vals[(u >= -6.0) & (u <= -2.5)])
         lvl_end = level if not np.isfinite(end_lvl) else min(level, end_lvl)
         clear = outside < 0.3 * level and local > 0.5 * lvl_end
+        res[2 + k] = 1.0 if clear else 0.0
         lvl = local if clear else lvl_end
         mid = 0.5 * (lvl + outside)
         start = -1
@@ -1056,9 +1065,11 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             # it further in.  It is not carried (its tip part is observed; a hidden stretch inward
             # of it is bridged, bridge_hidden), and lone edges inward of it with the drop's dark
             # beyond are the silhouette's outline
-            runs = [int(np.argmin(np.append(r, False))) for r in (seen[tip:], seen[:m - tip][::-1])]
+            # (up to FREE_END_MISS_MAX of those nodes may go unseen: a dust speck, a repaired sensor
+            # pixel or noise on one node does not make a free end hidden)
             n_free = max(FREE_END_MIN_NODES, int(np.ceil(FREE_END_PX / spacing)))
-            free_end = (runs[0] >= n_free, runs[1] >= n_free)
+            free_end = tuple(bool(e.size >= n_free and np.count_nonzero(~e) <= FREE_END_MISS_MAX)
+                             for e in (seen[tip:tip + n_free], seen[m - tip - n_free:m - tip]))
         off_floor = np.ones(m, bool) if floor is None else \
             floor[0] * nodes[:, 0] + floor[1] - nodes[:, 1] > FLOOR_SNAP_PX
         # dark on both sides without a clean pair of edges: inside the drop's silhouette
@@ -1195,7 +1206,8 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             nodes[:, 1] = np.minimum(nodes[:, 1], floor[0] * nodes[:, 0] + floor[1])
         for _chase in range(3):
             # an end that moved by the whole search range is chased further
-            el, er = find_ends(feature, nodes, state.level, search, end_levels=end_levels)
+            el, er, clear_l, clear_r = find_ends(feature, nodes, state.level, search, end_levels=end_levels,
+                                                 clear=True)
             el, er = float(np.clip(el, -search, search)), float(np.clip(er, -search, search))
             if wet is not None:
                 # an end hidden in the drop's silhouette has no end of its own to find (it is carried);
@@ -1212,6 +1224,9 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             touch_seen = touching & np.isfinite(single)
             touch_end = (bool(touching[:tip + 1].any() and touch_seen[:tip + span].any()),
                          bool(touching[m - tip - 1:].any() and touch_seen[m - tip - span:].any()))
+            # a touching end that stands clear against the background beyond its tip (the tips
+            # side by side, end faces free) has its own end, found as any other
+            touch_end = (touch_end[0] and not clear_l, touch_end[1] and not clear_r)
             if state.rest_length is not None and any(touch_end):
                 short = state.rest_length - float(arc_length(nodes)[-1])
                 if touch_end[0] and touch_end[1]:
@@ -1260,12 +1275,18 @@ AIR_LEVEL = 0.3
 #: whose carried shape is the better estimate)
 FREE_END_PX = 30.0
 FREE_END_MIN_NODES = 8
+FREE_END_MISS_MAX = 2
+
+#: parts of the strip whose centrelines come within its thickness + this (px) touch (self_touching):
+#: there the profile across one part reaches the other (the narrow gap between them, blurred, does not
+#: reach the background), so neither its edge facing the other part nor its end is its own
+TOUCH_MARGIN_PX = 4.0
 
 #: fewest unobserved dry nodes in a row bridged geometrically (:func:`bridge_hidden`)
 BRIDGE_MIN_NODES = 4
 
 
-def self_touching(nodes: np.ndarray, thickness: float, margin: float = 2.0) -> np.ndarray:
+def self_touching(nodes: np.ndarray, thickness: float, margin: float = TOUCH_MARGIN_PX) -> np.ndarray:
     """Nodes with another part of the chain within ``thickness + margin`` px: where the strip
     touches itself (parts closer than 3 thicknesses + 6 px along the chain do not count)."""
     return _self_touching(np.ascontiguousarray(nodes, dtype=np.float64), float(thickness), float(margin))
