@@ -65,6 +65,15 @@ class StripState:
     #: nodes, bridged (:func:`bridge_hidden`) or carried (:func:`carry_hidden_ends`).  None: all.
     measured: np.ndarray | None = None
 
+    @property
+    def measured_fraction(self) -> float:
+        """Fraction of nodes placed from this frame's image (``measured``; without it: ``observed``).
+
+        Unlike ``observed`` it leaves out nodes seen with an edge but then
+        replaced (a dry end carried by continuity, a bridged stretch).
+        """
+        return float(np.mean(self.measured)) if self.measured is not None else self.observed
+
     def frame(self) -> tuple[np.ndarray, np.ndarray]:
         """Unit tangents and normals of the nodes, each shape (M, 2).
 

@@ -795,8 +795,12 @@ def _track_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None
     where the image shows a dark line of the strip's width
     (:func:`pipeline.track.strip.reacquire_end`) and the frame is tracked
     again from there; the new result is kept when it leaves at most half as
-    many nodes of that end on the background and sees nearly as much of the
-    strip (observed fraction within 0.05).
+    many nodes of that end on the background and places nearly as much of
+    the strip from the image (measured fraction within 0.05: the nodes with
+    an edge that are not then carried or bridged; a lost end carried by
+    continuity has its edges counted in ``observed`` all the same, which
+    kept the lost closing arms of the 3 px strip, 2.1 px worst frame, where
+    the turn found them).
     """
     new = _follow_strip(F, state, prev_nodes, s, wet, floor, noise)
     if prev_nodes is None or wet is None:
@@ -823,7 +827,7 @@ def _track_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None
                           rest_length=new.rest_length)
         alt = update_strip(F, pred, s.search_px, s.strip_iterations, s.smooth_nodes, wet=wet, floor=floor,
                            noise=noise, previous=turned)
-        if lost(alt, side) <= 0.5 * n_lost and alt.observed >= new.observed - 0.05:
+        if lost(alt, side) <= 0.5 * n_lost and alt.measured_fraction >= new.measured_fraction - 0.05:
             new = alt
     return new
 
