@@ -1281,8 +1281,9 @@ AIR_LEVEL = 0.3
 
 #: an end seen in a row from its tip inward over this length (px, and at least FREE_END_MIN_NODES
 #: nodes) is free: observed, not carried (shorter: a stub, or an arm just entering the silhouette,
-#: whose carried shape is the better estimate)
-FREE_END_PX = 30.0
+#: whose carried shape is the better estimate).  20 px: a large drop (R 60 px) leaves its closing
+#: arms' tips 25-30 px in view above it, which at 30 px were carried (and lost: 8.7-106 px)
+FREE_END_PX = 20.0
 FREE_END_MIN_NODES = 8
 FREE_END_MISS_MAX = 2
 
