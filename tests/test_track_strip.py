@@ -504,3 +504,16 @@ def test_principal_axis_of_points_along_a_line():
         d = principal_axis(p)
         assert abs(np.hypot(*d) - 1.0) < 1e-12
         assert abs(abs(d @ [np.cos(ang), np.sin(ang)]) - 1.0) < 1e-4
+
+
+@pytest.mark.parametrize("q", [0.0, 37.5, 79.0, 93.3, 100.0])
+def test_row_percentile_matches_numpy(q):
+    """The rest detection's per-row percentile (a partial sort of the two ranks it needs) equals
+    np.percentile's linear interpolation, on rows with ties and zeros (masked columns) as well."""
+    from pipeline.track.strip import _row_percentile
+
+    rng = np.random.default_rng(4)
+    a = rng.random((40, 301)).astype(np.float32)
+    a[:, rng.random(301) < 0.4] = 0.0                 # masked columns
+    a[5] = 0.25                                        # a constant row
+    assert np.allclose(_row_percentile(a, q), np.percentile(a, q, axis=1), rtol=0, atol=1e-6)

@@ -635,6 +635,17 @@ def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
                       thickness_clean=thick_clean)
 
 
+def _row_percentile(a: np.ndarray, q: float) -> np.ndarray:
+    """np.percentile(a, q, axis=1) (linear interpolation) by a partial sort of the two ranks needed
+    (twice as fast: the rest detection takes it for every tilt tried)."""
+    n = a.shape[1]
+    pos = q / 100.0 * (n - 1)
+    lo = int(np.floor(pos))
+    hi = min(lo + 1, n - 1)
+    part = np.partition(a, [lo, hi], axis=1)
+    return part[:, lo] + (part[:, hi] - part[:, lo]) * (pos - lo)
+
+
 def _upper_band_row(f: np.ndarray, strong: np.ndarray, h: int, thickness_hint: float | None = None
                     ) -> tuple[float, float] | None:
     """(row, score) of the upper-most strong row band of a feature map (the strip at rest; a shiny
@@ -653,7 +664,7 @@ def _upper_band_row(f: np.ndarray, strong: np.ndarray, h: int, thickness_hint: f
     need[1:] |= need[:-1].copy()
     need[:-1] |= need[1:].copy()
     if need.any():
-        rowscore[need] = np.percentile(masked[need], 100 * (1 - 0.35 * strong.mean()), axis=1)
+        rowscore[need] = _row_percentile(masked[need], 100 * (1 - 0.35 * strong.mean()))
     best = float(rowscore.max())
     if best < 0.25:
         return None
