@@ -23,7 +23,7 @@ from numba import njit
 from scipy.spatial import cKDTree
 
 from pipeline.track.drop import fit_circle_robust
-from pipeline.track.image import bilinear_at, bilinear_inside, sample
+from pipeline.track.image import bilinear_at, bilinear_inside, clamp, sample
 from pipeline.track.strip import MENISCUS_PX, _arc_length, _tangents_normals, arc_length, tangents_normals
 
 
@@ -448,7 +448,7 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
         # per cent off).  The rays reach the predicted contact lines + the largest accepted move.
         far = 0.0
         for k in range(2):
-            sk = float(np.clip(prev[k] + v[k], s_all[0], s_all[-1]))
+            sk = clamp(float(prev[k] + v[k]), float(s_all[0]), float(s_all[-1]))
             fx, fy = np.interp(sk, s_all, face[:, 0]), np.interp(sk, s_all, face[:, 1])
             far = max(far, float(np.hypot(fx - seed[0], fy - seed[1])))
         reach = min(far + max(MIN_JUMP_PX, 0.25 * radius) + 2.0, float(np.hypot(h, w)))
@@ -667,7 +667,7 @@ def jump_limits(prev: tuple[float, float] | None, prev2: tuple[float, float] | N
     cap = max(MIN_JUMP_PX, 0.25 * radius)
     if prev is None or prev2 is None:
         return cap, cap
-    return tuple(float(np.clip(abs(prev[k] - prev2[k]), MIN_JUMP_PX, cap)) for k in range(2))
+    return tuple(clamp(float(abs(prev[k] - prev2[k])), MIN_JUMP_PX, cap) for k in range(2))
 
 
 def contact_velocity(prev: tuple[float, float] | None, prev2: tuple[float, float] | None,

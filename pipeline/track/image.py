@@ -409,3 +409,8 @@ def _histogram_levels(sub, n_levels, full_scale):
             hi = k
             break
     return lo, hi, n_sat
+
+
+def clamp(x: float, lo: float, hi: float) -> float:
+    """``x`` limited to [lo, hi] (NaN stays NaN), for plain floats: np.clip costs ~10 us a call."""
+    return min(max(x, lo), hi)

@@ -24,7 +24,7 @@ import numpy as np
 from numba import njit
 from scipy.ndimage import median_filter
 
-from pipeline.track.image import bilinear_at, bilinear_inside, sample
+from pipeline.track.image import bilinear_at, bilinear_inside, clamp, sample
 
 
 @dataclass
@@ -1228,7 +1228,7 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             # an end that moved by the whole search range is chased further
             el, er, clear_l, clear_r = find_ends(feature, nodes, state.level, search, end_levels=end_levels,
                                                  clear=True)
-            el, er = float(np.clip(el, -search, search)), float(np.clip(er, -search, search))
+            el, er = clamp(float(el), -search, search), clamp(float(er), -search, search)
             if wet is not None:
                 # an end hidden in the drop's silhouette has no end of its own to find (it is carried);
                 # a free end (seen from its tip inward) has, whatever lies hidden inward of it
@@ -1255,7 +1255,7 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
                     el = short - er
                 else:
                     er = short - el
-                el, er = float(np.clip(el, -search, search)), float(np.clip(er, -search, search))
+                el, er = clamp(float(el), -search, search), clamp(float(er), -search, search)
             t, _ = tangents_normals(nodes)
             chain = np.vstack([nodes[0] - el * t[0], nodes[1:-1], nodes[-1] + er * t[-1]])
             nodes = resample(chain, m)
