@@ -16,6 +16,7 @@ the face, extrapolated to the face.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -101,16 +102,25 @@ def outline_rays(feature: np.ndarray, seed: tuple[float, float], radius: float, 
     -------
     ndarray, shape (n, 2): (x, y) px.
     """
-    ang = np.linspace(0, 2 * np.pi, n_rays, endpoint=False)
+    ang, cos_a, sin_a = _ray_directions(int(n_rays))
     r_out = 1.9 * radius + 3 if reach is None else max(float(reach), 1.9 * radius + 3)
     radii = np.arange(0.3 * radius, r_out, step)
     # the kernel finds falls through the level going outwards; from outside, a rise is a fall of
     # the negated profile
-    r = _rays_kernel(feature, float(seed[0]), float(seed[1]), np.cos(ang), np.sin(ang), band, float(level),
+    r = _rays_kernel(feature, float(seed[0]), float(seed[1]), cos_a, sin_a, band, float(level),
                      radii, float(step), int(np.ceil(clearance / step)), -1.0 if from_outside else 1.0)
     ok = np.isfinite(r)
-    a = ang[ok]
-    return np.column_stack([seed[0] + np.cos(a) * r[ok], seed[1] + np.sin(a) * r[ok]])
+    return np.column_stack([seed[0] + cos_a[ok] * r[ok], seed[1] + sin_a[ok] * r[ok]])
+
+
+@lru_cache(maxsize=8)
+def _ray_directions(n_rays: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Angles of ``n_rays`` evenly spread rays and their cosines and sines (read-only, cached)."""
+    ang = np.linspace(0, 2 * np.pi, n_rays, endpoint=False)
+    out = (ang, np.cos(ang), np.sin(ang))
+    for a in out:
+        a.flags.writeable = False
+    return out
 
 
 @njit(cache=True)

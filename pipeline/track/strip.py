@@ -108,6 +108,15 @@ def _tangents_normals(nodes):
     return t, q
 
 
+def even_spacing(length: float, m: int) -> np.ndarray:
+    """np.linspace(0, length, m), without its ~30 us of overhead (called several times a frame)."""
+    if m < 2:
+        return np.zeros(m) if m == 1 else np.empty(0)
+    out = np.arange(m, dtype=np.float64) * (length / (m - 1))
+    out[-1] = length
+    return out
+
+
 def arc_length(nodes: np.ndarray) -> np.ndarray:
     """Cumulative arc length of a chain, shape (M,), px."""
     return _arc_length(np.ascontiguousarray(nodes, dtype=np.float64))
@@ -1024,7 +1033,7 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
     free_end = None
     touching = None
     touch_end = (False, False)
-    s_nodes = np.linspace(0.0, state.length, m)   # the nodes' arc lengths (the spacing is kept)
+    s_nodes = even_spacing(state.length, m)   # the nodes' arc lengths (the spacing is kept)
     for _ in range(iterations):
         _, q = tangents_normals(nodes)
         top, bot, peak, o_t, o_b = edges_along_normals(feature, nodes, q, half, state.level, search, floor=floor,
@@ -1477,25 +1486,68 @@ def _tips_on_axis(nodes: np.ndarray, paired: np.ndarray, tip: int, span: int,
     m = nodes.shape[0]
     if m < tip + span + 1:
         return nodes
+    nodes = np.ascontiguousarray(nodes, dtype=np.float64)
+    use_capped = capped is not None
+    cap = np.ascontiguousarray(capped if use_capped else paired, dtype=np.bool_)
+    return _tips_on_axis_kernel(nodes, np.ascontiguousarray(paired, dtype=np.bool_), int(tip), int(span),
+                                cap, use_capped)
+
+
+@njit(cache=True)
+def _tips_on_axis_kernel(nodes, paired, tip, span, capped, use_capped):
+    """Both ends of :func:`_tips_on_axis` (the axis: the closed-form principal axis, as
+    :func:`principal_axis`)."""
+    m = nodes.shape[0]
     out = nodes.copy()
-    for side in (0, 1):
-        sel = np.arange(tip, tip + span) if side == 0 else np.arange(m - tip - span, m - tip)
-        if not paired[sel].all():
+    for side in range(2):
+        s0 = tip if side == 0 else m - tip - span
+        ok = True
+        for i in range(s0, s0 + span):
+            if not paired[i]:
+                ok = False
+                break
+        if not ok:
             continue
-        near = np.arange(0, tip + span) if side == 0 else np.arange(m - tip - span, m)
-        if capped is not None and not capped[near].any():
-            continue   # the prediction moved this end as it was: not bent
-        p = nodes[sel]
-        c = p.mean(axis=0)
-        d = principal_axis(p)
-        inner, outer = (sel[0], sel[-1]) if side == 0 else (sel[-1], sel[0])
-        if np.dot(nodes[inner] - nodes[outer], d) < 0:
-            d = -d   # pointing out of the chain at this end
-        gap = float(np.mean(np.hypot(*np.diff(p, axis=0).T)))   # the node spacing there
-        base = c + np.dot(nodes[inner] - c, d) * d
-        k = np.arange(1, tip + 1)
-        idx = inner - k if side == 0 else inner + k
-        out[idx] = base + (k * gap)[:, None] * d
+        if use_capped:
+            n0, n1 = (0, tip + span) if side == 0 else (m - tip - span, m)
+            any_c = False
+            for i in range(n0, n1):
+                if capped[i]:
+                    any_c = True
+                    break
+            if not any_c:
+                continue   # the prediction moved this end as it was: not bent
+        cx = 0.0
+        cy = 0.0
+        for i in range(s0, s0 + span):
+            cx += nodes[i, 0]
+            cy += nodes[i, 1]
+        cx /= span
+        cy /= span
+        sxx = 0.0
+        syy = 0.0
+        sxy = 0.0
+        gap = 0.0
+        for i in range(s0, s0 + span):
+            dx = nodes[i, 0] - cx
+            dy = nodes[i, 1] - cy
+            sxx += dx * dx
+            syy += dy * dy
+            sxy += dx * dy
+            if i > s0:
+                gap += np.hypot(nodes[i, 0] - nodes[i - 1, 0], nodes[i, 1] - nodes[i - 1, 1])
+        gap /= span - 1
+        th = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
+        ux, uy = np.cos(th), np.sin(th)
+        inner, outer = (s0, s0 + span - 1) if side == 0 else (s0 + span - 1, s0)
+        if (nodes[inner, 0] - nodes[outer, 0]) * ux + (nodes[inner, 1] - nodes[outer, 1]) * uy < 0:
+            ux, uy = -ux, -uy   # pointing out of the chain at this end
+        proj = (nodes[inner, 0] - cx) * ux + (nodes[inner, 1] - cy) * uy
+        bx, by = cx + proj * ux, cy + proj * uy
+        for k in range(1, tip + 1):
+            idx = inner - k if side == 0 else inner + k
+            out[idx, 0] = bx + k * gap * ux
+            out[idx, 1] = by + k * gap * uy
     return out
 
 

@@ -28,7 +28,8 @@ from pipeline.track.image import (Linearizer, StuckPixels, frame_quality, make_n
                                   sample)
 from pipeline.track.settings import TrackSettings
 from pipeline.track.strip import (MENISCUS_PX, REACQUIRE_WINDOWS, LOST_END_NODES, StripState, arc_length,
-                                  lost_end_nodes, measure_rest, reacquire_end, resample, update_strip)
+                                  even_spacing, lost_end_nodes, measure_rest, reacquire_end, resample,
+                                  update_strip)
 from pipeline.track.trajectory import fit_ballistic, impact_instant
 
 FRAME_COLUMNS = ["frame", "time_s", "phase", "drop_x_mm", "drop_z_mm", "drop_radius_mm", "contact_left_mm",
@@ -806,7 +807,7 @@ def _track_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None
     if prev_nodes is None or wet is None:
         return new
     m = new.nodes.shape[0]
-    s_nodes = np.linspace(0.0, new.length, m)
+    s_nodes = even_spacing(new.length, m)
     spacing = new.length / max(m - 1, 1)
     tip = max(1, int(np.ceil(new.thickness / spacing)))
     sides = ((s_nodes < wet[0] - 2.0 - MENISCUS_PX), (s_nodes > wet[1] + 2.0 + MENISCUS_PX))
