@@ -321,7 +321,7 @@ class Scenario:
                 raise ParameterError("the wet zone at maximal spreading runs past the strip's ends; reduce "
                                      "spreading_max_mm or move impact_position_mm", source=src)
         if self.fold in ("open", "closing") and self.fold_angle_deg is not None:
-            meet = math.degrees(self._tips_meet_angle())
+            meet = math.degrees(self._final_contact_angle())
             if self.fold == "open" and self.fold_angle_deg >= meet:
                 raise ParameterError(f"fold 'open' with fold_angle_deg {self.fold_angle_deg} closes the strip "
                                      f"(the arms touch at {meet:.1f} degrees)", source=src)
@@ -519,10 +519,10 @@ class Scenario:
             return math.radians(55.0)
         if self.fold == "wrap":
             return math.radians(WRAP_ANGLE_DEG)
-        return self._tips_meet_angle()
+        return self._final_contact_angle()
 
-    def _tips_meet_angle(self) -> float:
-        """Arm angle at which the closing arms come into contact in the last frame, rad (see :meth:`contact_angle`)."""
+    def _final_contact_angle(self) -> float:
+        """Arm angle at which the closing arms touch in the last frame, rad (:meth:`contact_angle`)."""
         return self.contact_angle((self.n_frames - 1) / self.fps)
 
     def _arm_segments(self, th: float, s1: float, s2: float) -> tuple[np.ndarray, np.ndarray]:
