@@ -342,3 +342,29 @@ def test_overlay_bands_only_for_a_drawn_bar(real_data):
     for name in ("ball_12bit.mraw", "beam.mraw", "cine_781.cine"):
         with open_recording(real_data / name) as rec:
             assert overlay_bands(rec.get_frame(0), (1 << rec.bit_depth) - 1) == (0, 0), name
+
+
+def test_strip_band_window_is_the_full_band_there_and_rays_agree():
+    """The strip band drawn only around the rays' seed (strip_band's window, a Band) holds the full
+    frame's band pixel for pixel inside its square, and the rays find the same points with either; a
+    window too small for the rays would miss the band beyond it (the rays then run on: more points)."""
+    from scipy.ndimage import gaussian_filter
+
+    from pipeline.track.contact import Band, outline_rays, ray_reach, strip_band
+
+    yy, xx = np.mgrid[0:220, 0:300].astype(float)
+    F = gaussian_filter((np.hypot(xx - 150.3, yy - 100.6) < 40.0).astype(float), 1.0).astype(np.float32)
+    t = np.linspace(0.0, 1.0, 80)
+    nodes = np.column_stack([20 + 260 * t, 128.0 + 6 * np.sin(3 * t)])   # a strip across the disc's lower part
+    inc = np.ones(len(nodes), bool)
+    full = strip_band(F.shape, nodes, inc, 2.0)
+    r = ray_reach(40.0)
+    win = strip_band(F.shape, nodes, inc, 2.0, window=(150.0, 100.0, r))
+    assert isinstance(win, Band) and win.mask.shape[0] < F.shape[0] and win.mask.any()
+    h, w = win.mask.shape
+    assert np.array_equal(win.mask, full[win.y0:win.y0 + h, win.x0:win.x0 + w])
+    a = outline_rays(F, (150.0, 100.0), 40.0, 0.5, full)
+    b = outline_rays(F, (150.0, 100.0), 40.0, 0.5, win)
+    assert 40 < len(a) < 128 and np.array_equal(a, b)
+    small = strip_band(F.shape, nodes, inc, 2.0, window=(150.0, 100.0, 20.0))
+    assert len(outline_rays(F, (150.0, 100.0), 40.0, 0.5, small)) > len(a)

@@ -85,8 +85,10 @@ def outline_rays(feature: np.ndarray, seed: tuple[float, float], radius: float, 
         Drop size, px (the rays run from 0.3 radius to ``reach``).
     level : float
         Iso-level (half the drop's level).
-    band : ndarray, shape (H, W), uint8
-        Non-zero on the strip (dilated by a pixel or so).
+    band : ndarray, shape (H, W), uint8, or Band
+        Non-zero on the strip (dilated by a pixel or so); a :class:`Band`
+        window must hold every ray (``strip_band`` with the seed and the
+        rays' outer end).
     reach : float, optional
         Outer end of the rays, px from the seed (default, and at least,
         1.9 radius + 3 px).  A drop spread along the strip reaches much
@@ -103,14 +105,20 @@ def outline_rays(feature: np.ndarray, seed: tuple[float, float], radius: float, 
     ndarray, shape (n, 2): (x, y) px.
     """
     ang, cos_a, sin_a = _ray_directions(int(n_rays))
-    r_out = 1.9 * radius + 3 if reach is None else max(float(reach), 1.9 * radius + 3)
+    r_out = ray_reach(radius, reach)
     radii = np.arange(0.3 * radius, r_out, step)
     # the kernel finds falls through the level going outwards; from outside, a rise is a fall of
     # the negated profile
-    r = _rays_kernel(feature, float(seed[0]), float(seed[1]), cos_a, sin_a, band, float(level),
+    mask, bx, by = (band.mask, band.x0, band.y0) if isinstance(band, Band) else (band, 0, 0)
+    r = _rays_kernel(feature, float(seed[0]), float(seed[1]), cos_a, sin_a, mask, int(bx), int(by), float(level),
                      radii, float(step), int(np.ceil(clearance / step)), -1.0 if from_outside else 1.0)
     ok = np.isfinite(r)
     return np.column_stack([seed[0] + cos_a[ok] * r[ok], seed[1] + sin_a[ok] * r[ok]])
+
+
+def ray_reach(radius: float, reach: float | None = None) -> float:
+    """Outer end of :func:`outline_rays`' rays from the seed, px: ``reach``, and at least 1.9 radius + 3."""
+    return 1.9 * radius + 3 if reach is None else max(float(reach), 1.9 * radius + 3)
 
 
 @lru_cache(maxsize=8)
@@ -124,17 +132,19 @@ def _ray_directions(n_rays: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 @njit(cache=True)
-def _rays_kernel(feature, sx, sy, cos_a, sin_a, band, level, radii, step, clear_i, sign):
+def _rays_kernel(feature, sx, sy, cos_a, sin_a, band, bx, by, level, radii, step, clear_i, sign):
     """Outermost edge on each ray before it meets the strip band (see :func:`outline_rays`).
 
     Each ray is sampled (bilinear, ``sign`` times the feature) only up to
     where it meets the band.  A ray that leaves the image anywhere along its
-    length is dropped.  Returns the edge's distance from the seed per ray,
+    length is dropped.  ``band`` covers the frame's pixels from (bx, by) on
+    (none beyond it).  Returns the edge's distance from the seed per ray,
     NaN where none.
     """
     n = cos_a.size
     k = radii.size
-    h, w = band.shape
+    h, w = feature.shape
+    bh, bw = band.shape
     out = np.full(n, np.nan)
     prof = np.empty(k)
     lvl = sign * level
@@ -153,9 +163,9 @@ def _rays_kernel(feature, sx, sy, cos_a, sin_a, band, level, radii, step, clear_
                 prof[j] = sign * bilinear_inside(feature, x, y)
             else:
                 prof[j] = sign * bilinear_at(feature, x, y, np.float32(0.0))
-            ix = min(max(int(np.floor(x + 0.5)), 0), w - 1)
-            iy = min(max(int(np.floor(y + 0.5)), 0), h - 1)
-            if band[iy, ix] > 0:
+            ix = min(max(int(np.floor(x + 0.5)), 0), w - 1) - bx
+            iy = min(max(int(np.floor(y + 0.5)), 0), h - 1) - by
+            if 0 <= ix < bw and 0 <= iy < bh and band[iy, ix] > 0:
                 jb = j
                 break
         # transitions j -> j + 1 from at/above the level to below it, j < jb - clear_i, outermost first
@@ -202,14 +212,40 @@ def project(points: np.ndarray, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return s, d
 
 
-def strip_band(shape: tuple[int, int], nodes: np.ndarray, include: np.ndarray, half: float) -> np.ndarray:
+@dataclass(frozen=True)
+class Band:
+    """The strip band drawn in a window of the frame: ``mask[y - y0, x - x0]`` (uint8, non-zero on
+    the strip); outside the window there is no band."""
+
+    mask: np.ndarray
+    x0: int
+    y0: int
+
+
+def strip_band(shape: tuple[int, int], nodes: np.ndarray, include: np.ndarray, half: float,
+               window: tuple[float, float, float] | None = None) -> np.ndarray | Band:
     """Mask (uint8) of the strip where it stops the rays: the ``include`` runs of the chain, drawn
-    ``2 half + 2`` px wide."""
-    band = np.zeros(shape, np.uint8)
+    ``2 half + 2`` px wide.
+
+    With ``window`` = (x, y, r): only the square of half-side r (+ 2 px)
+    around (x, y), clipped to the frame, is drawn, as a :class:`Band` (the
+    rays from (x, y) out to r never look further; a full frame costs
+    ~0.25 ms a call to clear and draw).
+    """
+    h, w = shape
+    if window is None:
+        x0, y0, x1, y1 = 0, 0, w, h
+    else:
+        cx, cy, r = window
+        x0, y0 = max(0, int(np.floor(cx - r)) - 2), max(0, int(np.floor(cy - r)) - 2)
+        x1, y1 = min(w, int(np.ceil(cx + r)) + 3), min(h, int(np.ceil(cy + r)) + 3)
+        x1, y1 = max(x1, x0 + 1), max(y1, y0 + 1)
+    band = np.zeros((y1 - y0, x1 - x0), np.uint8)
     runs = np.flatnonzero(np.diff(np.concatenate([[0], include.astype(np.int8), [0]])))
-    pts = [np.rint(nodes[a:b] * 16).astype(np.int32).reshape(-1, 1, 2) for a, b in zip(runs[::2], runs[1::2])]
+    off = np.array([x0, y0], np.float64)
+    pts = [np.rint((nodes[a:b] - off) * 16).astype(np.int32).reshape(-1, 1, 2) for a, b in zip(runs[::2], runs[1::2])]
     cv2.polylines(band, pts, False, 1, thickness=max(1, int(round(2 * half + 2))), lineType=cv2.LINE_8, shift=4)
-    return band
+    return band if window is None else Band(band, x0, y0)
 
 
 def mouth_seed(feature: np.ndarray, nodes: np.ndarray, face: np.ndarray, s_all: np.ndarray,
@@ -449,7 +485,6 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
             d = dry.nonzero()[0]
             both = sample(feature, nodes[d, 0] + off * q[d, 0], nodes[d, 1] + off * q[d, 1], fill=0.0)
             inc[d[(both > level).all(axis=0)]] = False
-    band = strip_band((h, w), nodes, inc, half)
     reach = None
     if prev is not None:
         # the spread drop's free surface runs out to the contact lines, far beyond 1.9 R once the
@@ -462,6 +497,9 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
             fx, fy = np.interp(sk, s_all, face[:, 0]), np.interp(sk, s_all, face[:, 1])
             far = max(far, float(np.hypot(fx - seed[0], fy - seed[1])))
         reach = min(far + max(MIN_JUMP_PX, 0.25 * radius) + 2.0, float(np.hypot(h, w)))
+    # the band is drawn only where the seed's rays run; other seeds (rarely) take the whole frame's
+    band = strip_band((h, w), nodes, inc, half, window=(seed[0], seed[1], ray_reach(radius, reach)))
+    full = None
     pts = outline_rays(feature, seed, radius, level, band, reach=reach)
     if pts.shape[0] < 12 and prev is not None:
         # the seed sees no free surface: the drop pinched into a ball above a strip closing round
@@ -471,7 +509,8 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
         # lines) as well, past the inferred dry nodes (guesses, not the strip seen)
         past = None if measured is None else strip_band((h, w), nodes, inc & ~(dry & ~measured), half)
         mouth = mouth_seed(feature, nodes, face, s_all, prev, level)
-        trials = [(seed, past), (mouth, band), (mouth, past)]
+        full = strip_band((h, w), nodes, inc, half)
+        trials = [(seed, past), (mouth, full), (mouth, past)]
         for sd, bd in [(sd, bd) for sd, bd in trials if sd is not None and bd is not None]:
             pts_m = outline_rays(feature, sd, radius, level, bd, reach=reach)
             if pts_m.shape[0] > pts.shape[0]:
@@ -495,7 +534,9 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
             # either side, and a 0.7 px edge bias on part of it (a highlight just under the surface)
             # moves the crossings by 3 px.  Rays from the circle's centre meet the whole meniscus
             # along its normals, out to the contact lines: the crossings become interpolations.
-            pts_c = outline_rays(feature, (cx, cy), cr, level, band, from_outside=True)
+            if full is None:
+                full = strip_band((h, w), nodes, inc, half)
+            pts_c = outline_rays(feature, (cx, cy), cr, level, full, from_outside=True)
             if pts_c.shape[0] >= 12:
                 c2 = fit_circle_robust(pts_c[:, 0], pts_c[:, 1], outlier_sigma)
                 if np.isfinite(c2[2]) and c2[2] < 20 * radius and np.hypot(seed[0] - c2[0], seed[1] - c2[1]) > c2[2]:
