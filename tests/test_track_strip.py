@@ -517,3 +517,4 @@ def test_row_percentile_matches_numpy(q):
     a[:, rng.random(301) < 0.4] = 0.0                 # masked columns
     a[5] = 0.25                                        # a constant row
     assert np.allclose(_row_percentile(a, q), np.percentile(a, q, axis=1), rtol=0, atol=1e-6)
+

@@ -1,8 +1,9 @@
-"""The ballistic fit and the impact instant (pipeline.track.trajectory)."""
+"""The ballistic fit and the impact instant (pipeline.track.trajectory); the spreading's running median (pipeline.track.tracker)."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from pipeline.track.trajectory import fit_ballistic, impact_instant
 
@@ -31,3 +32,15 @@ def test_no_impact_when_the_drop_stops_short():
     t = np.arange(10.0)
     fit = fit_ballistic(t, np.full(10, 5.0), 50 + 0 * t, 0.0)    # hovering drop
     assert impact_instant(fit, 10.0, lambda _x: 200.0, 0.0, 20.0) is None
+
+
+@pytest.mark.parametrize("k, half", [(1, 2), (4, 2), (9, 3), (150, 2), (150, 6), (20, 0)])
+def test_running_median_cuts_the_window_at_the_ends(k, half):
+    """The spreading's running median (used to find the first maximum of Delta) equals the median of
+    the window cut at the series' ends, frame by frame (ties and an even count at the ends included)."""
+    from pipeline.track.tracker import _running_median
+
+    rng = np.random.default_rng(k + half)
+    d = np.round(rng.random(k) * 10, 1)            # rounded: ties
+    want = np.array([np.median(d[max(0, j - half):j + half + 1]) for j in range(k)])
+    assert np.array_equal(_running_median(d, half), want)

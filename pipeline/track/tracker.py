@@ -912,6 +912,18 @@ def _off_strip(F: np.ndarray, st: StripState) -> int:
     return int(np.count_nonzero(v < 0.5 * st.level))
 
 
+def _running_median(d: np.ndarray, half: int) -> np.ndarray:
+    """Median of ``d[max(0, j - half):j + half + 1]`` for every j (the window cut at the ends): the
+    NaN-padded sliding windows' nanmedian, in one call (a Python loop of np.median took ~14 ms a
+    recording)."""
+    k = d.size
+    if k == 0:
+        return np.empty(0)
+    pad = np.full(k + 2 * half, np.nan)
+    pad[half:half + k] = d
+    return np.nanmedian(np.lib.stride_tricks.sliding_window_view(pad, 2 * half + 1), axis=1)
+
+
 def _first_maximum(delta: np.ndarray, window: int) -> tuple[int, float]:
     """First local maximum of the spreading Delta(t) (the fast inertial phase).
 
@@ -927,7 +939,7 @@ def _first_maximum(delta: np.ndarray, window: int) -> tuple[int, float]:
     d = delta[idx]
     k = len(d)
     half = window // 2
-    sm = np.array([np.median(d[max(0, j - half):j + half + 1]) for j in range(k)])
+    sm = _running_median(d, half)
     tol = 0.002 * np.nanmax(sm) if k else 0.0
     jpk = int(np.argmax(sm))
     for j in range(k):
