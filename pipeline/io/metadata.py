@@ -31,6 +31,8 @@ EXTRA_KEYS = ("intensity_gamma",)
 ALL_KEYS = META_KEYS + EXTRA_KEYS
 #: accepted range of intensity_gamma
 GAMMA_RANGE = (0.2, 5.0)
+
+
 def check_intensity_gamma(value: float | None, where: str | None) -> float | None:
     """``value`` when None or within GAMMA_RANGE, else ParameterError naming ``where``."""
     if value is not None and not (isinstance(value, (int, float)) and GAMMA_RANGE[0] <= value <= GAMMA_RANGE[1]):

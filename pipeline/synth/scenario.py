@@ -545,6 +545,18 @@ class Scenario:
         other (their faces touch).  Found by bisection on (pi/2, pi); pi if
         they never touch (arms too short) or before impact.
         """
+        cache = self._contact_angles
+        t = float(t)
+        if t not in cache:
+            cache[t] = self._solve_contact_angle(t)
+        return cache[t]
+
+    @cached_property
+    def _contact_angles(self) -> dict:
+        """:meth:`contact_angle` by time (each frame's is asked for several times while rendering)."""
+        return {}
+
+    def _solve_contact_angle(self, t: float) -> float:
         s1, s2 = self.contacts_mm(t)
         if not np.isfinite(s1):
             return math.pi

@@ -16,7 +16,6 @@ the face, extrapolated to the face.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -24,7 +23,7 @@ from numba import njit
 from scipy.spatial import cKDTree
 
 from pipeline.track.drop import fit_circle_robust
-from pipeline.track.image import bilinear_at, bilinear_inside, clamp, sample
+from pipeline.track.image import bilinear_at, bilinear_inside, clamp, ray_directions, sample
 from pipeline.track.strip import MENISCUS_PX, _arc_length, _tangents_normals, arc_length, tangents_normals
 
 
@@ -104,7 +103,7 @@ def outline_rays(feature: np.ndarray, seed: tuple[float, float], radius: float, 
     -------
     ndarray, shape (n, 2): (x, y) px.
     """
-    ang, cos_a, sin_a = _ray_directions(int(n_rays))
+    _, cos_a, sin_a = ray_directions(int(n_rays))
     r_out = ray_reach(radius, reach)
     radii = np.arange(0.3 * radius, r_out, step)
     # the kernel finds falls through the level going outwards; from outside, a rise is a fall of
@@ -119,16 +118,6 @@ def outline_rays(feature: np.ndarray, seed: tuple[float, float], radius: float, 
 def ray_reach(radius: float, reach: float | None = None) -> float:
     """Outer end of :func:`outline_rays`' rays from the seed, px: ``reach``, and at least 1.9 radius + 3."""
     return 1.9 * radius + 3 if reach is None else max(float(reach), 1.9 * radius + 3)
-
-
-@lru_cache(maxsize=8)
-def _ray_directions(n_rays: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Angles of ``n_rays`` evenly spread rays and their cosines and sines (read-only, cached)."""
-    ang = np.linspace(0, 2 * np.pi, n_rays, endpoint=False)
-    out = (ang, np.cos(ang), np.sin(ang))
-    for a in out:
-        a.flags.writeable = False
-    return out
 
 
 @njit(cache=True)
@@ -509,7 +498,8 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
         # lines) as well, past the inferred dry nodes (guesses, not the strip seen)
         past = None if measured is None else strip_band((h, w), nodes, inc & ~(dry & ~measured), half)
         mouth = mouth_seed(feature, nodes, face, s_all, prev, level)
-        full = strip_band((h, w), nodes, inc, half)
+        if mouth is not None:
+            full = strip_band((h, w), nodes, inc, half)
         trials = [(seed, past), (mouth, full), (mouth, past)]
         for sd, bd in [(sd, bd) for sd, bd in trials if sd is not None and bd is not None]:
             pts_m = outline_rays(feature, sd, radius, level, bd, reach=reach)

@@ -20,7 +20,7 @@ import numpy as np
 from numba import njit
 from skimage.filters import threshold_otsu
 
-from pipeline.track.image import bilinear_at
+from pipeline.track.image import bilinear_at, ray_directions
 
 
 @dataclass
@@ -294,16 +294,15 @@ def ray_edges(feature: np.ndarray, xc: float, yc: float, r: float, n_rays: int, 
     clipped : bool
         True when some rays left the image.
     """
-    ang = np.linspace(0, 2 * np.pi, n_rays, endpoint=False)
+    ang, ca, sa = ray_directions(int(n_rays))
     r_in, r_out = 0.55 * r, 1.45 * r + 3.0
     radii = np.arange(r_in, r_out + step, step)
     has_blocked = blocked is not None
     blk = blocked if has_blocked else np.zeros((1, 1), bool)
-    ok, re, rim, clipped = _ray_edges_kernel(feature, float(xc), float(yc), np.cos(ang), np.sin(ang), radii,
+    ok, re, rim, clipped = _ray_edges_kernel(feature, float(xc), float(yc), ca, sa, radii,
                                              float(r), float(step), blk, has_blocked,
                                              np.nan if rim_level is None else float(rim_level))
-    a = ang[ok]
-    return xc + np.cos(a) * re, yc + np.sin(a) * re, a, float(rim), bool(clipped)
+    return xc + ca[ok] * re, yc + sa[ok] * re, ang[ok], float(rim), bool(clipped)
 
 
 @njit(cache=True)

@@ -10,6 +10,7 @@ and the strip) and does not depend on vignetting.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -414,3 +415,14 @@ def _histogram_levels(sub, n_levels, full_scale):
 def clamp(x: float, lo: float, hi: float) -> float:
     """``x`` limited to [lo, hi] (NaN stays NaN), for plain floats: np.clip costs ~10 us a call."""
     return min(max(x, lo), hi)
+
+
+@lru_cache(maxsize=8)
+def ray_directions(n_rays: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Angles of ``n_rays`` evenly spread rays from 0 and their cosines and sines (read-only, cached:
+    the drop's and the free surface's rays are cast every frame)."""
+    ang = np.linspace(0, 2 * np.pi, n_rays, endpoint=False)
+    out = (ang, np.cos(ang), np.sin(ang))
+    for a in out:
+        a.flags.writeable = False
+    return out

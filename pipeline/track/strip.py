@@ -1444,10 +1444,32 @@ def bridge_hidden(nodes: np.ndarray, observed: np.ndarray, dry: np.ndarray, span
 def principal_axis(p: np.ndarray) -> np.ndarray:
     """Unit direction of the least-squares line through points ``p`` (shape (n, 2)): the major axis
     of their 2x2 scatter matrix, in closed form (the sign is arbitrary)."""
-    c = p - p.mean(axis=0)
-    sxx, syy, sxy = float(c[:, 0] @ c[:, 0]), float(c[:, 1] @ c[:, 1]), float(c[:, 0] @ c[:, 1])
+    _, _, ux, uy = _principal_axis(np.ascontiguousarray(p, dtype=np.float64))
+    return np.array([ux, uy])
+
+
+@njit(cache=True)
+def _principal_axis(p):
+    """(centre x, centre y, ux, uy) of the points ``p`` (see :func:`principal_axis`)."""
+    n = p.shape[0]
+    cx = 0.0
+    cy = 0.0
+    for i in range(n):
+        cx += p[i, 0]
+        cy += p[i, 1]
+    cx /= n
+    cy /= n
+    sxx = 0.0
+    syy = 0.0
+    sxy = 0.0
+    for i in range(n):
+        dx = p[i, 0] - cx
+        dy = p[i, 1] - cy
+        sxx += dx * dx
+        syy += dy * dy
+        sxy += dx * dy
     th = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
-    return np.array([np.cos(th), np.sin(th)])
+    return cx, cy, np.cos(th), np.sin(th)
 
 
 def _tips_on_axis(nodes: np.ndarray, paired: np.ndarray, tip: int, span: int,
@@ -1495,8 +1517,7 @@ def _tips_on_axis(nodes: np.ndarray, paired: np.ndarray, tip: int, span: int,
 
 @njit(cache=True)
 def _tips_on_axis_kernel(nodes, paired, tip, span, capped, use_capped):
-    """Both ends of :func:`_tips_on_axis` (the axis: the closed-form principal axis, as
-    :func:`principal_axis`)."""
+    """Both ends of :func:`_tips_on_axis`."""
     m = nodes.shape[0]
     out = nodes.copy()
     for side in range(2):
@@ -1517,28 +1538,11 @@ def _tips_on_axis_kernel(nodes, paired, tip, span, capped, use_capped):
                     break
             if not any_c:
                 continue   # the prediction moved this end as it was: not bent
-        cx = 0.0
-        cy = 0.0
-        for i in range(s0, s0 + span):
-            cx += nodes[i, 0]
-            cy += nodes[i, 1]
-        cx /= span
-        cy /= span
-        sxx = 0.0
-        syy = 0.0
-        sxy = 0.0
-        gap = 0.0
-        for i in range(s0, s0 + span):
-            dx = nodes[i, 0] - cx
-            dy = nodes[i, 1] - cy
-            sxx += dx * dx
-            syy += dy * dy
-            sxy += dx * dy
-            if i > s0:
-                gap += np.hypot(nodes[i, 0] - nodes[i - 1, 0], nodes[i, 1] - nodes[i - 1, 1])
+        cx, cy, ux, uy = _principal_axis(nodes[s0:s0 + span])
+        gap = 0.0   # the node spacing there
+        for i in range(s0 + 1, s0 + span):
+            gap += np.hypot(nodes[i, 0] - nodes[i - 1, 0], nodes[i, 1] - nodes[i - 1, 1])
         gap /= span - 1
-        th = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
-        ux, uy = np.cos(th), np.sin(th)
         inner, outer = (s0, s0 + span - 1) if side == 0 else (s0 + span - 1, s0)
         if (nodes[inner, 0] - nodes[outer, 0]) * ux + (nodes[inner, 1] - nodes[outer, 1]) * uy < 0:
             ux, uy = -ux, -uy   # pointing out of the chain at this end
