@@ -209,6 +209,30 @@ def test_strip_paler_than_its_support_is_a_clear_error():
                      full_scale=op.full_scale)
 
 
+def test_strip_blurred_into_its_support_is_a_clear_error():
+    """A 4 px strip under a 2.5 px (sigma) defocus on a grey support: its profile is a bump of 0.06 over
+    the support's edge.  Without the known thickness the rest detection took that edge for a strip
+    0.6 px thick and, its ends extrapolated along the flat row, spanning columns 2968-3797 of a
+    384 px wide frame; the recording then failed with "the drop misses the strip".  Now the rest
+    ends stay in the frame, and a line far off the known thickness is refused at frame 0."""
+    from pipeline.errors import MeasurementError
+    from pipeline.synth import Optics, render_frames
+    from pipeline.track import track_frames
+    from pipeline.track.image import make_normalizer
+    from pipeline.track.strip import measure_rest
+
+    sc, _ = grid_point("backlit", "flat")
+    op = Optics(noise=0.0, defocus_px=2.5)
+    frames = list(render_frames(sc, op, seed=3))
+    f0 = make_normalizer(frames[0], op.full_scale, feature_px=0.6 * min(frames[0].shape))(frames[0])
+    st = measure_rest(f0)
+    assert st is not None
+    assert st.nodes[:, 0].min() >= -1.0 and st.nodes[:, 0].max() <= f0.shape[1]
+    with pytest.raises(MeasurementError, match="no strip found in frame 0.*0.6 px thick.*4.0 px"):
+        track_frames(frames, fps=sc.fps, strip_length_mm=sc.strip_length_mm, mm_per_px=sc.mm_per_px,
+                     strip_thickness_mm=sc.strip_thickness_mm, full_scale=op.full_scale)
+
+
 @pytest.mark.parametrize("preset", ["flat", "fold-open", "fold-encapsulated"])
 def test_strip_on_a_black_support(preset, monkeypatch):
     """A black support (0.05 of the range against the strip's 0.12 and the background's 0.8): strip

@@ -797,7 +797,9 @@ def _end_along_row(f: np.ndarray, c: int, a: float, b: float, level: float, dire
         return float(c)
     i = idx[0]
     p0, p1 = vals[i - 1], vals[i]
-    frac = (p0 - mid) / (p0 - p1) if p0 != p1 else 0.5
+    # (the crossing lies between the two samples: a flat or rising pair, as on a line running out
+    # of the image, must not extrapolate it away)
+    frac = clamp((p0 - mid) / (p0 - p1), 0.0, 1.0) if p0 != p1 else 0.5
     return float(xs[i - 1] + direction * 0.25 * frac)
 
 

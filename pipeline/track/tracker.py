@@ -255,6 +255,12 @@ def _first_unreadable(rec, start: int, n: int) -> tuple[int, PipelineError] | No
     return None
 
 
+#: a line found at rest without the known thickness is taken for the strip only when its apparent
+#: thickness lies within these multiples of it (blur widens a thin strip's half-way edges: 1.3 h at
+#: a 2 px defocus on a 4 px strip)
+REST_THICKNESS_RANGE = (0.5, 2.0)
+
+
 def _thickness_hint(strip_thickness_mm: float | None, mm_per_px: float | None) -> float | None:
     """The strip's thickness in px from the metadata (h / mm_per_px), or None.
 
@@ -422,7 +428,15 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
     if hint is not None:
         # the known thickness tells a strip on a shiny support from the double band
         # it makes with its reflection, and a defocused strip from its blur
-        rest = measure_rest(F0, thickness_hint=hint) or rest
+        with_hint = measure_rest(F0, thickness_hint=hint)
+        if with_hint is None and rest is not None and not (REST_THICKNESS_RANGE[0] * hint <= rest.thickness
+                                                            <= REST_THICKNESS_RANGE[1] * hint):
+            # the only line found is no strip of the known thickness (the support's edge under a
+            # strip blurred into it, a shadow): refused, rather than tracked as the strip
+            raise MeasurementError(f"no strip found in frame {first}: the only long horizontal line is "
+                                   f"{rest.thickness:.1f} px thick, where strip_thickness_mm gives {hint:.1f} px "
+                                   f"(a strip blurred into its support?)", source)
+        rest = with_hint or rest
     if rest is None:
         raise MeasurementError(f"no strip found in frame {first} (no long horizontal line of contrast)", source)
     half = 0.5 * rest.thickness
