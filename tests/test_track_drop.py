@@ -368,3 +368,30 @@ def test_strip_band_window_is_the_full_band_there_and_rays_agree():
     assert 40 < len(a) < 128 and np.array_equal(a, b)
     small = strip_band(F.shape, nodes, inc, 2.0, window=(150.0, 100.0, 20.0))
     assert len(outline_rays(F, (150.0, 100.0), 40.0, 0.5, small)) > len(a)
+
+
+@pytest.mark.parametrize("optics", [dict(spot_size=0.6, spot_level=0.9), dict(), dict(lighting="frontlit")])
+def test_drop_radius_under_a_large_soft_refraction_spot(optics):
+    """A backlit drop with a refraction spot of sigma 0.6 R at 0.9 of the background (a diffuse
+    backlight) is lighter towards its centre all the way to its rim.  The rim level was the median
+    over 0.7 to 0.95 R, lighter than the rim itself, and R came out +0.64 % large; the darkest radial
+    level just inside the outline keeps R within 0.2 % (the default spot and front light, whose drop
+    is darker towards its centre, too).  At sigma 0.7 R: +0.78 % before, +0.21 % now."""
+    from pipeline.synth import Optics, Scenario
+    from pipeline.synth.render import Renderer
+    from pipeline.synth import truth_frames
+
+    sc = Scenario(n_frames=12, width_px=384, height_px=192, strip_length_mm=6.0, drop_radius_mm=0.7,
+                  impact_frame=10.4)
+    op = Optics(noise=0.02, **optics)
+    rd = Renderer(sc, op, seed=5)
+    tf = truth_frames(sc).set_index("frame")
+    r_true = sc.drop_radius_mm / sc.mm_per_px
+    errs = []
+    for k in (2, 4, 6, 8):
+        img = rd.frame(k)
+        f = make_normalizer(img, op.full_scale, feature_px=0.6 * min(img.shape))(img)
+        x, y = rd.to_px(np.array([[tf.drop_x_mm[k], tf.drop_z_mm[k]]]))[0]
+        c = fit_drop(f, (x + 1.0, y - 1.0, 0.95 * r_true))
+        errs.append(c.r / r_true - 1.0)
+    assert np.max(np.abs(errs)) < 0.002
