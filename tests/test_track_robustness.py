@@ -397,3 +397,36 @@ def test_burnt_in_information_bar(preset, where):
     for key, limit in TARGETS.items():
         assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
     assert e["contact_missing"] == 0 and e["final_state_ok"]
+
+
+def test_wrapped_strip_where_it_leaves_the_support():
+    """The wrapped strip leaves the support at the drop's foot through a wedge-shaped gap.  Its lone
+    lower edge faces that gap, and the level beyond it was taken 2.5-5 px out, on the support: the
+    crossing lay on the strip's side of the gap, the centre up to 0.8 px high over 10-20 px either
+    side of the foot (0.48 px RMS where the centre is 0.3 px to 2 h above its rest row).  The gap's
+    own level, where the gap is resolved, brings that to 0.33 px (noise-free frames, so that the bias
+    is what is measured; where the gap is narrower than the blur, under 1 px, the bias stays)."""
+    import numpy as np
+
+    from pipeline.synth import Optics, render_frames, truth_centerline
+    from pipeline.synth.render import Renderer
+    from pipeline.track import track_frames
+
+    sc, _ = grid_point("backlit", "fold-encapsulated")
+    op = Optics(noise=0.0)
+    frames = list(render_frames(sc, op, seed=3))
+    res = track_frames(frames, fps=sc.fps, strip_length_mm=sc.strip_length_mm, mm_per_px=sc.mm_per_px,
+                       strip_thickness_mm=sc.strip_thickness_mm, full_scale=op.full_scale)
+    k = sc.n_frames - 1
+    tc = truth_centerline(sc)
+    t = tc[tc.frame == k]
+    mine = res.centerline[res.centerline.frame == k]
+    rd = Renderer(sc, op, seed=3)
+    truth = rd.to_px(np.c_[t.x_mm, t.z_mm])
+    got = rd.to_px(np.c_[np.interp(t.s_mm, mine.s_mm, mine.x_mm), np.interp(t.s_mm, mine.s_mm, mine.z_mm)])
+    h = sc.strip_thickness_mm / sc.mm_per_px
+    lift = sc.origin_px[1] - truth[:, 1]            # height of the centre above its rest row, px
+    wedge = (lift > 0.3) & (lift < 2 * h)
+    assert wedge.sum() >= 10
+    err = np.hypot(*(got - truth).T)
+    assert np.sqrt(np.mean(err[wedge] ** 2)) < 0.4

@@ -1170,6 +1170,11 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             delta = np.where(lying, (nodes[:, 1] - y_f) / np.maximum(-q[:, 1], 0.5), delta)
             delta = np.where(resting, 0.0, delta)
             w = np.where(lying | resting, 0.5, w)
+            # a lone edge facing the support across the narrow gap where a wrapped strip leaves it:
+            # the level beyond it is the gap's, not the support's
+            wedge = wedge_edges(feature, nodes, q, single, ~both & ~use_top & np.isfinite(single)
+                                & ~(lying | resting), y_f, half, state.level, noise)
+            delta = np.where(np.isfinite(wedge), wedge, delta)
         if noise is not None:
             # hidden inside the drop's silhouette: dark on both sides, no clean edge
             hidden = ~np.isfinite(delta) & (np.minimum(o_t, o_b) > 0.7 * state.level)
@@ -1267,6 +1272,7 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
                 else:
                     er = short - el
                 el, er = clamp(float(el), -search, search), clamp(float(er), -search, search)
+            if _DBG is not None: _DBG.append((free_end, touch_end, clear_l, clear_r, round(el, 2), round(er, 2), int(np.count_nonzero(hidden_dry & (s_nodes < wet[0] - 2.0))) if wet is not None else -1))  # DBG
             t, _ = tangents_normals(nodes)
             chain = np.vstack([nodes[0] - el * t[0], nodes[1:-1], nodes[-1] + er * t[-1]])
             nodes = resample(chain, m)
@@ -1294,6 +1300,88 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
                       measured=measured)
 
 
+#: a lone edge facing the support may lie across the wedge of a gap under the strip within this many
+#: thicknesses above its rest line (see wedge_edges)
+WEDGE_THICKNESSES = 2.0
+#: ... and that gap counts as resolved (the crossing of half the strip's level into it unbiased) where
+#: it dips below this fraction of the strip's level (0.5 moved a blurred open fold's centreline to
+#: 0.5-0.64 px on 3 of 4 noise draws, from 0.40)
+WEDGE_DIP = 0.35
+
+
+def wedge_edges(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray, single: np.ndarray,
+                cand: np.ndarray, y_floor: np.ndarray, half: float, level: float,
+                noise: float | None) -> np.ndarray:
+    """Centre offsets of nodes whose lone edge faces the support across a gap under them; NaN elsewhere.
+
+    Where a strip wrapped around the drop (or an arm lifting) leaves the
+    support, the gap under it opens as a wedge.  The level beyond a lone
+    edge is taken 2.5-5 px beyond it (:func:`edges_along_normals`), which
+    there lies on the support rather than in the gap: the half-way crossing
+    between the strip's level and the support's lies on the strip's side of
+    the gap, and the centre comes out high (by up to 0.8 px, over 10-20 px
+    either side of where the strip touches the support).  For a lone edge on
+    the support's side (``single``: implied centre offsets; ``cand``: the
+    nodes to look at) with the centre 0.25 px to ``WEDGE_THICKNESSES``
+    thicknesses above the rest line ``y_floor`` (px at each node), the gap
+    is the lowest level between the strip's face and the support's surface
+    (the rest line + h/2).  Where the support is at least half as dark as
+    the strip (a pale one, as in front light, does not pull the crossing
+    up) and the gap is resolved (it dips below ``WEDGE_DIP`` of the strip's
+    level and below the support's by more than the noise), the edge is the
+    crossing from the strip into the gap of half the strip's level (the gap
+    reaches the background), and the centre lies half a thickness inside
+    it.  Only a move towards the support, and not below the rest line, is
+    taken.  A gap narrower than the blur (under about 1 px at a 0.6 px
+    defocus) is not resolved, and its bias stays.
+    """
+    m = nodes.shape[0]
+    out = np.full(m, np.nan)
+    down = -normals[:, 1] > 0.3            # the normal's negative side faces the support (y down)
+    off = np.where(np.isfinite(single), single, 0.0)
+    c = nodes + off[:, None] * normals
+    near = (y_floor - c[:, 1] < WEDGE_THICKNESSES * 2.0 * half) & (y_floor - c[:, 1] > 0.25)
+    idx = np.flatnonzero(cand & down & near)
+    if idx.size == 0:
+        return out
+    # along -normal from the implied centre: the strip's core, its face, the gap, the support
+    step = 0.25
+    u = np.arange(0.0, 2.0 * half + 2.0 * WEDGE_THICKNESSES * half + 3.0, step)
+    px = c[idx, 0:1] - normals[idx, 0:1] * u[None, :]
+    py = c[idx, 1:2] - normals[idx, 1:2] * u[None, :]
+    prof = sample(feature, px, py, fill=0.0)
+    depth = py - (y_floor[idx, None] + half)      # below the support's surface
+    core = np.where(u[None, :] <= 0.5 * half, prof, -np.inf).max(axis=1)
+    deep = depth >= 1.5
+    has = deep.any(axis=1)
+    sup = np.full(idx.size, np.nan)
+    if has.any():
+        sup[has] = np.nanmedian(np.where(deep[has], prof[has], np.nan), axis=1)
+    gwin = (u[None, :] >= half - 1.0) & (depth <= 0.5)
+    jg = np.argmin(np.where(gwin, prof, np.inf), axis=1)
+    rows = np.arange(idx.size)
+    pg = prof[rows, jg]
+    thr = max(0.1 * level, 4.0 * (noise or 0.0))
+    # (a support at least half as dark as the strip: the level beyond taken on it moved the crossing;
+    # against a pale one, as in front light, the crossing is not pulled up)
+    ok = gwin.any(axis=1) & np.isfinite(sup) & (sup >= 0.5 * core) & (pg < np.minimum(core, sup) - thr) \
+        & (pg < WEDGE_DIP * core)
+    mid = 0.5 * core
+    # the last sample at or above mid before the gap, going out from the core
+    above = (np.arange(u.size)[None, :] < jg[:, None]) & (prof >= mid[:, None])
+    ok &= above.any(axis=1)
+    j = u.size - 1 - np.argmax(above[:, ::-1], axis=1)
+    j = np.minimum(j, u.size - 2)
+    p0, p1 = prof[rows, j], prof[rows, j + 1]
+    f = np.where(p0 != p1, (p0 - mid) / np.where(p0 != p1, p0 - p1, 1.0), 0.5)
+    edge = u[j] + np.clip(f, 0.0, 1.0) * step         # from the implied centre, along -normal
+    new = off[idx] - (edge - half)
+    # (towards the support only, and not below the rest line: the support is rigid)
+    ok &= (new <= off[idx]) & (y_floor[idx] - (nodes[idx, 1] + new * normals[idx, 1]) >= 0.0)
+    out[idx[ok]] = new[ok]
+    return out
+
+
 #: the tilt of the strip at rest searched for (degrees either way) and its step
 REST_TILT_MAX_DEG = 6.0
 REST_TILT_STEP_DEG = 0.5
@@ -1314,6 +1402,7 @@ FREE_END_MISS_MAX = 2
 #: reach the background), so neither its edge facing the other part nor its end is its own
 TOUCH_MARGIN_PX = 4.0
 
+_DBG = None  # DBG
 #: fewest unobserved dry nodes in a row bridged geometrically (:func:`bridge_hidden`)
 BRIDGE_MIN_NODES = 4
 
