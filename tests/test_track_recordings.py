@@ -194,12 +194,8 @@ def test_demo_final_state_and_encapsulation(rid):
 def test_demo_closing_fold_dry_ends_inside_the_drop(rid):
     """Demo closing folds (data/demo): in the last ~12 frames the strip's dry ends cross above the drop,
     inside the rendered liquid cap's dark silhouette (no edge of their own there). They are carried by
-    continuity, not pulled onto the drop's outline: the centreline is within 6 px RMS of the truth in each
-    of the last 12 frames (r16_fast was 33-61 px at the last frame when the ends followed the outline).
-    The carried ends' direction is inferred, and drifts by up to ~8 degrees over those frames: the worst
-    frames are 5.0 px (r16_fast) and 4.6 px (r16_faster), mostly the arc length shifted along the whole
-    strip by the left end's carried length (2.7 and 3.3 px before the narrow gap under the strip's foot
-    was measured, which changed the frames before and so the carried shape)."""
+    continuity, not pulled onto the drop's outline: the centreline is within 5 px RMS of the truth in each
+    of the last 12 frames (r16_fast was 33-61 px at the last frame when the ends followed the outline)."""
     from pathlib import Path
 
     import pandas as pd
@@ -218,7 +214,7 @@ def test_demo_closing_fold_dry_ends_inside_the_drop(rid):
         xt = np.interp(c.s_mm, t.s_mm, t.x_mm)
         zt = np.interp(c.s_mm, t.s_mm, t.z_mm)
         rms = np.sqrt(np.mean((c.x_mm - xt) ** 2 + (c.z_mm - zt) ** 2)) / px
-        assert rms < 6.0, (k, rms)
+        assert rms < 5.0, (k, rms)
 
 
 @pytest.mark.parametrize("rid, missing_before", [("r16_fast", 3), ("r16_faster", 7)])
@@ -229,9 +225,7 @@ def test_demo_closing_folds_have_contact_lines_in_every_frame(rid, missing_befor
     (the summary's encapsulation then came from older frames).  Rays cast again from the mouth of the
     wet zone (pipeline.track.contact.mouth_seed) see the ball: contact lines in every frame after
     impact, on the drop's outline where it meets the strip (their arc lengths carry the guessed length
-    of the hidden dry ends, 2-7 px in the last frames: 6.5 px at r16_faster's last, 2.6 px before the
-    narrow gap under the strip's foot was measured, which changed the frames before and so the carried
-    shape)."""
+    of the hidden dry ends, 2-5 px here)."""
     from pathlib import Path
 
     import pandas as pd
@@ -247,4 +241,4 @@ def test_demo_closing_folds_have_contact_lines_in_every_frame(rid, missing_befor
     err = np.r_[f.contact_left_mm.reindex(after) - tf.contact_left_mm[after],
                 f.contact_right_mm.reindex(after) - tf.contact_right_mm[after]] / res.summary["mm_per_px"]
     assert np.sqrt(np.mean(err ** 2)) < 1.5
-    assert np.max(np.abs(err)) < 7.5
+    assert np.max(np.abs(err)) < 6.0

@@ -1172,8 +1172,11 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             w = np.where(lying | resting, 0.5, w)
             # a lone edge facing the support across the narrow gap where a wrapped strip leaves it:
             # the level beyond it is the gap's, not the support's
+            # (only where the level beyond it is the support's: over a gap wide enough to hold the
+            # 2.5-5 px it is taken from, the crossing is already the gap's)
             wedge = wedge_edges(feature, nodes, q, single, ~both & ~use_top & np.isfinite(single)
-                                & ~(lying | resting), y_f, half, state.level, noise)
+                                & ~(lying | resting) & (o_b >= 0.5 * state.level), y_f, half, state.level,
+                                noise)
             delta = np.where(np.isfinite(wedge), wedge, delta)
         if noise is not None:
             # hidden inside the drop's silhouette: dark on both sides, no clean edge
@@ -1344,41 +1347,69 @@ def wedge_edges(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray, sin
     idx = np.flatnonzero(cand & down & near)
     if idx.size == 0:
         return out
-    # along -normal from the implied centre: the strip's core, its face, the gap, the support
-    step = 0.25
-    u = np.arange(0.0, 2.0 * half + 2.0 * WEDGE_THICKNESSES * half + 3.0, step)
-    px = c[idx, 0:1] - normals[idx, 0:1] * u[None, :]
-    py = c[idx, 1:2] - normals[idx, 1:2] * u[None, :]
-    prof = sample(feature, px, py, fill=0.0)
-    depth = py - (y_floor[idx, None] + half)      # below the support's surface
-    core = np.where(u[None, :] <= 0.5 * half, prof, -np.inf).max(axis=1)
-    deep = depth >= 1.5
-    has = deep.any(axis=1)
-    sup = np.full(idx.size, np.nan)
-    if has.any():
-        sup[has] = np.nanmedian(np.where(deep[has], prof[has], np.nan), axis=1)
-    gwin = (u[None, :] >= half - 1.0) & (depth <= 0.5)
-    jg = np.argmin(np.where(gwin, prof, np.inf), axis=1)
-    rows = np.arange(idx.size)
-    pg = prof[rows, jg]
     thr = max(0.1 * level, 4.0 * (noise or 0.0))
-    # (a support at least half as dark as the strip: the level beyond taken on it moved the crossing;
-    # against a pale one, as in front light, the crossing is not pulled up)
-    ok = gwin.any(axis=1) & np.isfinite(sup) & (sup >= 0.5 * core) & (pg < np.minimum(core, sup) - thr) \
-        & (pg < WEDGE_DIP * core)
-    mid = 0.5 * core
-    # the last sample at or above mid before the gap, going out from the core
-    above = (np.arange(u.size)[None, :] < jg[:, None]) & (prof >= mid[:, None])
-    ok &= above.any(axis=1)
-    j = u.size - 1 - np.argmax(above[:, ::-1], axis=1)
-    j = np.minimum(j, u.size - 2)
-    p0, p1 = prof[rows, j], prof[rows, j + 1]
-    f = np.where(p0 != p1, (p0 - mid) / np.where(p0 != p1, p0 - p1, 1.0), 0.5)
-    edge = u[j] + np.clip(f, 0.0, 1.0) * step         # from the implied centre, along -normal
+    edge = _wedge_kernel(feature, np.ascontiguousarray(c[idx]), np.ascontiguousarray(normals[idx]),
+                         np.ascontiguousarray(y_floor[idx], dtype=np.float64), float(half), float(thr),
+                         float(WEDGE_DIP), float(half + 2.0 * WEDGE_THICKNESSES * half + 1.0))
     new = off[idx] - (edge - half)
     # (towards the support only, and not below the rest line: the support is rigid)
-    ok &= (new <= off[idx]) & (y_floor[idx] - (nodes[idx, 1] + new * normals[idx, 1]) >= 0.0)
+    ok = np.isfinite(edge) & (new <= off[idx]) & (y_floor[idx] - (nodes[idx, 1] + new * normals[idx, 1]) >= 0.0)
     out[idx[ok]] = new[ok]
+    return out
+
+
+@njit(cache=True)
+def _wedge_kernel(feature, c, normals, y_floor, half, thr, dip, u_max):
+    """The edges of :func:`wedge_edges` (offsets from the implied centres along -normal; NaN where
+    no resolved gap under a support half as dark as the strip shows)."""
+    step = 0.25
+    n_u = int(np.ceil(u_max / step))
+    n = c.shape[0]
+    out = np.full(n, np.nan)
+    prof = np.empty(n_u)
+    for i in range(n):
+        nx, ny = normals[i, 0], normals[i, 1]
+        core = -np.inf
+        jg = -1
+        pg = np.inf
+        for j in range(n_u):
+            u = j * step
+            x, y = c[i, 0] - nx * u, c[i, 1] - ny * u
+            v = bilinear_at(feature, x, y, np.float32(0.0))
+            prof[j] = v
+            if u <= 0.5 * half and v > core:
+                core = v
+            # the gap: the lowest level from 1 px inside the strip's face to 0.5 px below the
+            # support's surface (the rest line + h/2)
+            if u >= half - 1.0 and y - (y_floor[i] + half) <= 0.5 and v < pg:
+                pg = v
+                jg = j
+        if jg < 0:
+            continue
+        # the support's level: 3 samples 1.5-2.5 px below its surface along the normal
+        dn = max(-ny, 0.3)
+        u0 = (y_floor[i] + half - c[i, 1]) / dn
+        sup = 0.0
+        for d in (1.5, 2.0, 2.5):
+            u = u0 + d / dn
+            sup += bilinear_at(feature, c[i, 0] - nx * u, c[i, 1] - ny * u, np.float32(np.nan))
+        sup /= 3.0
+        # (a support at least half as dark as the strip: the level beyond taken on it moved the
+        # crossing; against a pale one, as in front light, the crossing is not pulled up)
+        if not (np.isfinite(sup) and sup >= 0.5 * core and pg < min(core, sup) - thr and pg < dip * core):
+            continue
+        mid = 0.5 * core
+        # the last sample at or above mid before the gap, going out from the core
+        ja = -1
+        for j in range(jg):
+            if prof[j] >= mid:
+                ja = j
+        if ja < 0:
+            continue
+        ja = min(ja, n_u - 2)
+        p0, p1 = prof[ja], prof[ja + 1]
+        f = (p0 - mid) / (p0 - p1) if p0 != p1 else 0.5
+        out[i] = ja * step + min(max(f, 0.0), 1.0) * step
     return out
 
 
