@@ -1275,7 +1275,6 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
                 else:
                     er = short - el
                 el, er = clamp(float(el), -search, search), clamp(float(er), -search, search)
-            if _DBG is not None: _DBG.append((free_end, touch_end, clear_l, clear_r, round(el, 2), round(er, 2), int(np.count_nonzero(hidden_dry & (s_nodes < wet[0] - 2.0))) if wet is not None else -1))  # DBG
             t, _ = tangents_normals(nodes)
             chain = np.vstack([nodes[0] - el * t[0], nodes[1:-1], nodes[-1] + er * t[-1]])
             nodes = resample(chain, m)
@@ -1433,7 +1432,6 @@ FREE_END_MISS_MAX = 2
 #: reach the background), so neither its edge facing the other part nor its end is its own
 TOUCH_MARGIN_PX = 4.0
 
-_DBG = None  # DBG
 #: fewest unobserved dry nodes in a row bridged geometrically (:func:`bridge_hidden`)
 BRIDGE_MIN_NODES = 4
 
