@@ -225,7 +225,10 @@ def test_demo_closing_folds_have_contact_lines_in_every_frame(rid, missing_befor
     (the summary's encapsulation then came from older frames).  Rays cast again from the mouth of the
     wet zone (pipeline.track.contact.mouth_seed) see the ball: contact lines in every frame after
     impact, on the drop's outline where it meets the strip (their arc lengths carry the guessed length
-    of the hidden dry ends, 2-5 px here)."""
+    of the hidden dry ends).  The carried ends take up the difference between the rest length and the
+    chain's: with a fixed node count they had drifted with the seen part, the chain 327.7 -> 340.3 px
+    over r16_fast's last 8 frames (L 333 px), and the contact lines 1.05 and 1.22 px RMS (r16_fast,
+    r16_faster); now within the 1 px target (0.60 and 0.58 px)."""
     from pathlib import Path
 
     import pandas as pd
@@ -240,5 +243,5 @@ def test_demo_closing_folds_have_contact_lines_in_every_frame(rid, missing_befor
     assert f.contact_left_mm.reindex(after).notna().all() and f.contact_right_mm.reindex(after).notna().all()
     err = np.r_[f.contact_left_mm.reindex(after) - tf.contact_left_mm[after],
                 f.contact_right_mm.reindex(after) - tf.contact_right_mm[after]] / res.summary["mm_per_px"]
-    assert np.sqrt(np.mean(err ** 2)) < 1.5
+    assert np.sqrt(np.mean(err ** 2)) < 1.0
     assert np.max(np.abs(err)) < 6.0

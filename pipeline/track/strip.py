@@ -1286,8 +1286,24 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         carried = carry_hidden_ends(nodes, state.nodes if previous is None else previous, hidden_dry,
                                     seen_first & ~hidden_dry, s_nodes, wet,
                                     free=tuple(f or t for f, t in zip(free_end, touch_end)))
-        measured &= ~np.any(carried != nodes, axis=1)
+        moved = np.any(carried != nodes, axis=1)
+        measured &= ~moved
         nodes = carried
+        ref = state.rest_length
+        half_m = m // 2
+        ends_carried = (bool(moved[:half_m].any()), bool(moved[half_m:].any()))
+        if ref is not None and any(ends_carried) and state.hidden_nodes >= 2:
+            # a carried end's length is not seen: the chain of a fixed node count, evenly spaced,
+            # let it drift with the seen part's length frame after frame (closing demo r16_fast: the
+            # chain 327.7 -> 340.3 px over its last 8 frames against L = 333 px, both contact lines
+            # 3.5 px along).  Where an end was hidden in the frame before too (the first frame of a
+            # hidden end keeps its seen length: at that transition the chain's length is off for
+            # other reasons, and trimming it moved the arm's tip, 0.59 -> 0.89 px), the carried
+            # ends take up the difference between the rest length and the chain's
+            excess = float(arc_length(nodes)[-1]) - ref
+            if abs(excess) <= 0.03 * ref:
+                share = excess / sum(ends_carried)
+                nodes = trim_ends(nodes, share if ends_carried[0] else 0.0, share if ends_carried[1] else 0.0)
     length = float(arc_length(nodes)[-1])
     held = False
     ref = state.rest_length
@@ -1685,10 +1701,16 @@ def _hidden_beyond(hidden: np.ndarray, s_nodes: np.ndarray, wet, meniscus: float
 
 def hold_length(nodes: np.ndarray, length: float) -> np.ndarray:
     """The chain cut (or extended along its end tangents) to ``length`` about its middle."""
+    cut = 0.5 * (float(arc_length(nodes)[-1]) - length)
+    return trim_ends(nodes, cut, cut)
+
+
+def trim_ends(nodes: np.ndarray, cut_left: float, cut_right: float) -> np.ndarray:
+    """The chain cut by ``cut_left`` and ``cut_right`` px of arc length at its ends (negative: extended
+    along the end tangents), its nodes evenly spaced again."""
     m = nodes.shape[0]
     s = arc_length(nodes)
-    mid = 0.5 * s[-1]
-    u = np.linspace(mid - 0.5 * length, mid + 0.5 * length, m)
+    u = np.linspace(cut_left, s[-1] - cut_right, m)
     x = np.interp(u, s, nodes[:, 0])
     y = np.interp(u, s, nodes[:, 1])
     t, _ = tangents_normals(nodes)

@@ -839,7 +839,7 @@ def _track_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None
         if turned is None:
             continue
         pred = StripState(turned, new.thickness, new.level, new.length, thickness_clean=new.thickness_clean,
-                          rest_length=new.rest_length)
+                          rest_length=new.rest_length, hidden_nodes=state.hidden_nodes)
         alt = update_strip(F, pred, s.search_px, s.strip_iterations, s.smooth_nodes, wet=wet, floor=floor,
                            noise=noise, previous=turned)
         if lost(alt, side) <= 0.5 * n_lost and alt.measured_fraction >= new.measured_fraction - 0.05:
@@ -880,7 +880,8 @@ def _follow_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | Non
             capped = sp > cap * s.search_px
             vel = 0.8 * vel * np.minimum(1.0, cap * s.search_px / np.maximum(sp, 1e-9))[:, None]
             pred = StripState(state.nodes + vel, state.thickness, state.level, state.length,
-                              thickness_clean=state.thickness_clean, rest_length=state.rest_length)
+                              thickness_clean=state.thickness_clean, rest_length=state.rest_length,
+                              hidden_nodes=state.hidden_nodes)
         return update_strip(F, pred, s.search_px, s.strip_iterations if prev_nodes is not None else 1,
                             s.smooth_nodes, wet=wet, floor=floor, noise=noise, previous=state.nodes,
                             capped=capped)
