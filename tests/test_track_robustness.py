@@ -37,6 +37,9 @@ POINTS = [
     ("frontlit", "fold-encapsulated"),
     ("reflective support", "fold-encapsulated"),
     ("reflective support", "fold-open"),
+    # no strip_thickness_mm: the strip over its mirror image is told from a strip twice as thick
+    ("reflective, thickness not given", "fold-open"),
+    ("reflective, thickness not given", "fold-encapsulated"),
     # dry arms closing over the drop, in front of its silhouette
     ("backlit", "fold-closing"),
     ("jpeg 70", "fold-closing"),
@@ -69,6 +72,10 @@ def test_wrap_fold_thin_strip_other_noise_seed():
 
 def test_grid_points_are_what_they_say():
     """The grid's conditions reach the renderer (a mislabelled point would test nothing)."""
+    sc, op = grid_point("reflective, thickness not given", "fold-open")
+    assert op.support == "reflective" and not sc.thickness_given
+    from pipeline.synth.record import metadata
+    assert "strip_thickness_mm" not in metadata(sc) and "strip_thickness_mm" in metadata(grid_point("backlit", "flat")[0])
     sc, op = grid_point("strip 3 px", "fold-open")
     assert sc.strip_thickness_mm / sc.mm_per_px == pytest.approx(3.0) and sc.fold == "open"
     sc, op = grid_point("R 25 px", "flat")

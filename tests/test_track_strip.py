@@ -10,7 +10,8 @@ from scipy.spatial import cKDTree
 from pipeline.track import artificial as art
 from pipeline.track.image import make_normalizer
 from pipeline.track.strip import (StripState, arc_length, bridge_hidden, lost_end_nodes, measure_rest,
-                                  reacquire_end, resample, self_touching, update_strip)
+                                  mirrored_thickness, reacquire_end, resample, self_touching,
+                                  strip_over_mirror, support_surface_beside, update_strip)
 
 H, W = 256, 512
 
@@ -85,6 +86,59 @@ def test_rest_on_a_shiny_support_with_the_known_thickness():
     assert st is not None and st.thickness == pytest.approx(h)
     assert np.all(np.abs(st.nodes[:, 1] - sc.origin_px[1]) < 0.15)
     assert abs(st.nodes[0, 0] - sc.origin_px[0]) < 0.3
+
+
+def _first_frame(**optics):
+    from pipeline.synth import Optics, Scenario
+    from pipeline.synth.render import Renderer
+    sc = Scenario(strip_row_px=170.3)
+    op = Optics(noise=0.02, **optics)
+    img = Renderer(sc, op, seed=2).frame(0)
+    return sc, make_normalizer(img, op.full_scale, feature_px=0.6 * min(img.shape))(img)
+
+
+@pytest.mark.parametrize("reflectivity", [0.3, 0.6, 0.9])
+def test_shiny_support_found_without_the_thickness(reflectivity):
+    """Without strip_thickness_mm, a strip on a mirror and its reflection are one band 1.6-1.9 h thick,
+    its centre at the support's surface (what the tracker took for the strip, and lost once it
+    lifted).  The support's surface seen beside the strip lies inside the band, so the band is the
+    strip over its mirror image: the thickness from the band's top down to that surface is h within
+    0.1 px, and the strip that thickness above the surface is the truth's rest line within 0.15 px."""
+    sc, f = _first_frame(support="reflective", reflectivity=reflectivity)
+    h = sc.strip_thickness_mm / sc.mm_per_px
+    rest = measure_rest(f)
+    assert rest.thickness > 1.5 * h                       # the double band this is about
+    surface = sc.origin_px[1] + 0.5 * h                   # the strip's lower face
+    off = support_surface_beside(f, rest)
+    assert off is not None and np.polyval(np.polyfit(rest.nodes[:, 0], rest.nodes[:, 1], 1), 100.0) + off \
+        == pytest.approx(surface, abs=0.15)
+    t = mirrored_thickness(f, rest)
+    assert t == pytest.approx(h, abs=0.1)
+    # the strip from the band: its lower face on the surface, between the band's ends
+    st = strip_over_mirror(f, rest, t)
+    assert np.all(np.abs(st.nodes[:, 1] - sc.origin_px[1]) < 0.15)
+    assert abs(st.nodes[0, 0] - sc.origin_px[0]) < 0.3 and abs(st.length - sc.strip_length_mm / sc.mm_per_px) < 0.6
+    assert st.level > 0.7 and not st.thickness_clean
+
+
+@pytest.mark.parametrize("optics", [dict(), dict(support_level=0.5), dict(support_level=0.7),
+                                    dict(lighting="frontlit"), dict(support="none"), dict(support_level=0.2)])
+def test_no_mirror_on_a_matte_support(optics):
+    """On a matte support (grey levels 0.2-0.7 of the range, front light, no support) the band found is
+    the strip alone: where a support is seen beside the strip its surface is the strip's lower face
+    (within 0.15 px), and no mirror image is claimed."""
+    sc, f = _first_frame(**optics)
+    h = sc.strip_thickness_mm / sc.mm_per_px
+    rest = measure_rest(f)
+    assert abs(rest.thickness - h) < 0.4
+    off = support_surface_beside(f, rest)
+    if optics.get("support") == "none":
+        assert off is None
+    elif off is not None:
+        assert off == pytest.approx(0.5 * h, abs=0.15)
+    else:   # only a support nearly as dark as the strip may go unmeasured
+        assert optics.get("support_level") == 0.2
+    assert mirrored_thickness(f, rest) is None
 
 
 def test_strip_stays_on_a_shiny_support_under_the_drop():

@@ -64,6 +64,8 @@ GRID_CONDITIONS = {
     "vignetting 0.4": ({}, dict(vignetting=0.4)),
     "jpeg 70": ({}, dict(jpeg_quality=70)),
     "reflective + dust + vignetting": ({}, dict(support="reflective", dust=8, vignetting=0.3)),
+    # the strip and its mirror image one band, twice its thickness, which the metadata does not give
+    "reflective, thickness not given": (dict(thickness_given=False), dict(support="reflective")),
     "no scale": (dict(scale_given=False), {}),
     "12 bit": ({}, dict(bit_depth=12)),
     "16 bit": ({}, dict(bit_depth=16)),
@@ -98,7 +100,7 @@ def track_grid_point(condition: str, preset: str, seed: int = 3) -> dict:
     try:
         res = track_frames(frames, fps=sc.fps, strip_length_mm=sc.strip_length_mm,
                            mm_per_px=sc.mm_per_px if sc.scale_given else None, gravity_m_s2=sc.gravity_m_s2,
-                           strip_thickness_mm=sc.strip_thickness_mm,
+                           strip_thickness_mm=sc.strip_thickness_mm if sc.thickness_given else None,
                            full_scale=op.full_scale)
     except Exception as exc:  # a refusal is a failed point, reported as such
         return {"condition": condition, "preset": preset, "error": f"{type(exc).__name__}: {exc}"}
@@ -222,7 +224,7 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         res = track_frames(frames, fps=sc.fps, strip_length_mm=sc.strip_length_mm,
                            mm_per_px=sc.mm_per_px if sc.scale_given else None, gravity_m_s2=sc.gravity_m_s2,
-                           strip_thickness_mm=sc.strip_thickness_mm,
+                           strip_thickness_mm=sc.strip_thickness_mm if sc.thickness_given else None,
                            full_scale=op.full_scale)
         dt = time.perf_counter() - t0
         rows.append({"scenario": name, "method": "pipeline", **_errors(sc, op, res, tf, tc, truth),
@@ -342,7 +344,7 @@ def main(argv: list[str] | None = None) -> int:
     lines += ["", "![work-precision](track_work_precision.png)", "",
               "## Robustness grid (384x192 px, 44 frames, 0.02 mm/px, noise 2 %, strip 4 px, R 35 px unless said)",
               "", "One condition at a time off the base; `ok`: every target met.  The metadata gives "
-              "strip_thickness_mm, as the synthetic sidecar does.", "",
+              "strip_thickness_mm, as the synthetic sidecar does, except where the condition says not.", "",
               "| condition | preset | ok | R % | U % | t_impact frames | contact RMS px | spreading_max % | "
               "worst centreline px | length % | final state |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     gcols = ["R_err_pct", "U_err_pct", "t_impact_err_frames", "contact_rms_px", "spreading_max_err_pct",

@@ -34,6 +34,8 @@ def _run(args) -> int:
             sc_kw[name] = v
     if args.no_scale:
         sc_kw["scale_given"] = False
+    if args.no_thickness:
+        sc_kw["thickness_given"] = False
     op_kw = {name: getattr(args, opt) for opt, name in _OPTICS_OPTS.items() if getattr(args, opt) is not None}
     scenario = Scenario.preset(args.preset, **sc_kw)
     optics = Optics(**op_kw)
@@ -70,6 +72,8 @@ def register(sub) -> None:
     g.add_argument("--fold-angle-deg", type=float, help="final arm angle of a fold preset")
     g.add_argument("--gravity", type=float, help="g, m/s^2")
     g.add_argument("--no-scale", action="store_true", help="leave mm_per_px out of the metadata sidecar")
+    g.add_argument("--no-thickness", action="store_true",
+                   help="leave strip_thickness_mm out of the metadata sidecar")
     o = p.add_argument_group("optics (defaults: pipeline.synth.Optics)")
     o.add_argument("--lighting", choices=["backlit", "frontlit"])
     o.add_argument("--noise", type=float, help="noise std on the background, fraction of the range")

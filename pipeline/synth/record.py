@@ -102,6 +102,7 @@ def truth_summary(scenario: Scenario, frames: pd.DataFrame, optics: Optics | Non
         "fold": sc.fold,
         "origin_px": [col0, row0],
         "scale_given": sc.scale_given,
+        "thickness_given": sc.thickness_given,
         "conventions": "x right, z up, mm; origin at the centreline's left end in frame 0 (image column "
                        "origin_px[0], row origin_px[1], pixel centres at integers); the flat strip's "
                        "centreline is h/2 above the support surface; truth at t = frame/fps, the middle "
@@ -120,8 +121,10 @@ def metadata(scenario: Scenario) -> dict:
     meta = {"fps": sc.fps}
     if sc.scale_given:
         meta["mm_per_px"] = sc.mm_per_px
-    meta.update(strip_length_mm=sc.strip_length_mm, strip_thickness_mm=sc.strip_thickness_mm,
-                strip_width_mm=sc.strip_width_mm, youngs_modulus_pa=sc.youngs_modulus_pa,
+    meta["strip_length_mm"] = sc.strip_length_mm
+    if sc.thickness_given:
+        meta["strip_thickness_mm"] = sc.strip_thickness_mm
+    meta.update(strip_width_mm=sc.strip_width_mm, youngs_modulus_pa=sc.youngs_modulus_pa,
                 strip_density_kg_m3=sc.strip_density_kg_m3, liquid_density_kg_m3=998.0,
                 surface_tension_n_m=0.072, gravity_m_s2=sc.gravity_m_s2)
     return meta

@@ -205,6 +205,9 @@ class Scenario:
         None: centred horizontally, at 72 % of the height.
     scale_given : bool
         False: the metadata sidecar leaves out mm_per_px.
+    thickness_given : bool
+        False: the metadata sidecar leaves out strip_thickness_mm (the tracker
+        then measures the thickness; a simulation needs it).
     final_state : str or None
         "open" / "encapsulated"; required for "given" (checked against the
         shared rule), otherwise leave None: derived from the truth.
@@ -243,6 +246,7 @@ class Scenario:
     strip_left_px: float | None = None
     strip_row_px: float | None = None
     scale_given: bool = True
+    thickness_given: bool = True
     final_state: str | None = None
     n_truth_nodes: int = 201
     history: CenterlineHistory | None = field(default=None, repr=False)

@@ -644,6 +644,127 @@ def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
                       thickness_clean=thick_clean)
 
 
+#: columns (px) left out next to the strip's ends when the support's surface is measured beside it
+MIRROR_END_MARGIN_PX = 6
+#: columns beside the strip needed to place the support's surface there
+MIRROR_MIN_COLUMNS = 8
+#: the support beside the strip must be at least this much darker than the background above it, and
+#: this much lighter than the band (a support as dark as the band hides the band's foot)
+MIRROR_MIN_STEP = 0.05
+MIRROR_SUPPORT_CONTRAST = 0.15
+
+
+def support_surface_beside(feature: np.ndarray, rest: StripState) -> float | None:
+    """Row offset (px, down) of the support's surface from the rest line, measured beside the strip.
+
+    On each side clear of the strip's ends (by ``MIRROR_END_MARGIN_PX``) the median
+    profile down through the rest line's height over the columns there (at least
+    ``MIRROR_MIN_COLUMNS``) goes from the background to the support: the surface
+    is its half-way crossing, sub-pixel (the last one, below a speck over the
+    support).  None where no side shows a step of ``MIRROR_MIN_STEP`` (no support
+    beside the strip: it spans the image, or the support is as light as the
+    background), where the support is nearly as dark as the strip, or where the
+    two sides disagree by more than a pixel.
+    """
+    h, w = feature.shape
+    a, b = np.polyfit(rest.nodes[:, 0], rest.nodes[:, 1], 1)
+    xl, xr = float(rest.nodes[0, 0]), float(rest.nodes[-1, 0])
+    t = float(rest.thickness)
+    depth = np.arange(-2.0 * t - 8.0, 2.0 * t + 10.0, 0.25)
+    found = []
+    for cols in (np.arange(0, int(np.floor(xl)) - MIRROR_END_MARGIN_PX),
+                 np.arange(int(np.ceil(xr)) + MIRROR_END_MARGIN_PX + 1, w)):
+        if cols.size < MIRROR_MIN_COLUMNS:
+            continue
+        cols = cols.astype(float)
+        ys = (a * cols + b)[:, None] + depth[None, :]
+        prof = np.nanmedian(sample(feature, np.repeat(cols[:, None], depth.size, 1), ys, fill=np.nan), axis=0)
+        above = float(np.nanmedian(prof[depth < -t - 4.0]))
+        below = float(np.nanmedian(prof[depth > t + 4.0]))
+        if not (below - above > MIRROR_MIN_STEP and below < rest.level - MIRROR_SUPPORT_CONTRAST):
+            continue
+        mid = 0.5 * (above + below)
+        up = np.nonzero((prof[:-1] < mid) & (prof[1:] >= mid))[0]
+        if up.size == 0:
+            continue
+        i = int(up[-1])
+        p0, p1 = prof[i], prof[i + 1]
+        found.append(depth[i] + (mid - p0) / (p1 - p0) * (depth[1] - depth[0]))
+    if not found or max(found) - min(found) > 1.0:
+        return None
+    return float(np.mean(found))
+
+
+def mirrored_thickness(feature: np.ndarray, rest: StripState) -> float | None:
+    """The strip's thickness (px) where the band found at rest is the strip over its mirror image.
+
+    A strip lies on its support: its lower face is the support's surface.  Where
+    that surface, measured beside the strip (:func:`support_surface_beside`), lies
+    inside the dark band found at rest, more than a quarter of the band's
+    thickness above its foot, the band's lower part is the strip's reflection in a
+    shiny support.  The strip is then the part above the surface: its thickness
+    is the surface's depth under the band's upper edge, measured again here (the
+    band's edges are searched about its darkest row, which may lie in the
+    reflection), the median over the strip's columns, and the band's foot must lie
+    as far below the surface (within 35 %: the reflection is as thick as the
+    strip).  None otherwise.
+    """
+    off = support_surface_beside(feature, rest)
+    t = float(rest.thickness)
+    if off is None or not (-0.5 * t < off < 0.25 * t):
+        return None
+    a, b = np.polyfit(rest.nodes[:, 0], rest.nodes[:, 1], 1)
+    xl, xr = float(rest.nodes[0, 0]), float(rest.nodes[-1, 0])
+    cols = np.arange(np.ceil(xl) + MIRROR_END_MARGIN_PX, np.floor(xr) - MIRROR_END_MARGIN_PX + 1)
+    if cols.size < MIRROR_MIN_COLUMNS:
+        return None
+    up = np.arange(0.0, 2.0 * t + 8.0, 0.25)          # height above the surface
+    ys = (a * cols + b + off)[:, None] - up[None, :]
+    prof = sample(feature, np.repeat(cols[:, None], up.size, 1), ys, fill=np.nan)
+    clear = np.nanmedian(prof[:, up > t + 4.0], axis=1)          # above the band
+    core = np.nanmax(prof[:, (up > 0.5) & (up < t)], axis=1)     # the strip
+    mid = 0.5 * (clear + core)
+    tops = []
+    for k in range(cols.size):
+        if not (np.isfinite(mid[k]) and core[k] - clear[k] > 0.5 * rest.level):
+            continue   # the drop or a speck over the strip
+        out = np.nonzero((prof[k, :-1] >= mid[k]) & (prof[k, 1:] < mid[k]) & (up[:-1] > 0.5))[0]
+        if out.size == 0:
+            continue
+        i = int(out[0])
+        p0, p1 = prof[k, i], prof[k, i + 1]
+        tops.append(up[i] + (p0 - mid[k]) / (p0 - p1) * (up[1] - up[0]))
+    if len(tops) < MIRROR_MIN_COLUMNS:
+        return None
+    thick = float(np.median(tops))
+    # a mirror image is as thick as the strip: the band's foot lies as far below the surface
+    if abs((0.5 * t - off) - thick) > 0.35 * thick:
+        return None
+    return thick
+
+
+def strip_over_mirror(feature: np.ndarray, rest: StripState, thickness: float) -> StripState | None:
+    """The strip at rest on a shiny support, from the band it makes with its mirror image.
+
+    Its lower face is the support's surface (:func:`support_surface_beside`), its
+    centre ``thickness / 2`` above it, between the band's ends (strip and
+    reflection end in the same columns); its level is the feature's median along
+    that centre.  For a band the edge search at the strip's centre cannot take
+    apart (a dark reflection over a support almost as dark: the level beyond the
+    strip's lower face lies between the strip's and the support's, and no column
+    passes as a line there).  None without a support seen beside the strip.
+    """
+    off = support_surface_beside(feature, rest)
+    if off is None:
+        return None
+    nodes = rest.nodes.copy()
+    t, _n = tangents_normals(nodes)
+    nodes[:, 1] += off - 0.5 * thickness / np.maximum(np.abs(t[:, 0]), 1e-6)
+    level = float(np.nanmedian(sample(feature, nodes[:, 0], nodes[:, 1], fill=np.nan)))
+    return StripState(nodes=nodes, thickness=float(thickness), level=level, length=rest.length,
+                      thickness_clean=False)
+
+
 def _row_percentile(a: np.ndarray, q: float) -> np.ndarray:
     """np.percentile(a, q, axis=1) (linear interpolation) by a partial sort of the two ranks needed
     (twice as fast: the rest detection takes it for every tilt tried)."""

@@ -28,8 +28,8 @@ from pipeline.track.image import (Linearizer, StuckPixels, frame_quality, make_n
                                   sample)
 from pipeline.track.settings import TrackSettings
 from pipeline.track.strip import (MENISCUS_PX, REACQUIRE_WINDOWS, LOST_END_NODES, StripState, arc_length,
-                                  even_spacing, lost_end_nodes, measure_rest, reacquire_end, resample,
-                                  update_strip)
+                                  even_spacing, lost_end_nodes, measure_rest, mirrored_thickness, reacquire_end,
+                                  resample, strip_over_mirror, update_strip)
 from pipeline.track.trajectory import fit_ballistic, impact_instant
 
 FRAME_COLUMNS = ["frame", "time_s", "phase", "drop_x_mm", "drop_z_mm", "drop_radius_mm", "contact_left_mm",
@@ -436,7 +436,23 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
             raise MeasurementError(f"no strip found in frame {first}: the only long horizontal line is "
                                    f"{rest.thickness:.1f} px thick, where strip_thickness_mm gives {hint:.1f} px "
                                    f"(a strip blurred into its support?)", source)
+        if with_hint is None and rest is not None and mirrored_thickness(F0, rest) is not None:
+            # a dark mirror image over a support almost as dark: the search at the strip's centre
+            # takes no column for a line; the strip is the known thickness above the surface
+            with_hint = strip_over_mirror(F0, rest, hint)
         rest = with_hint or rest
+    elif rest is not None:
+        # without the thickness: a shiny support's mirror image makes one band with the strip, twice
+        # its thickness; the support's surface beside the strip, inside the band, tells them apart
+        mirrored = mirrored_thickness(F0, rest)
+        with_mirror = None if mirrored is None else (measure_rest(F0, thickness_hint=mirrored)
+                                                     or strip_over_mirror(F0, rest, mirrored))
+        if with_mirror is not None:
+            warnings.append(f"the support mirrors the strip (a shiny support): the dark band at rest, "
+                            f"{rest.thickness:.1f} px thick, is the strip over its reflection; the strip "
+                            f"is taken as the {mirrored:.2f} px above the support's surface, which is "
+                            f"measured beside the strip (give strip_thickness_mm to set it)")
+            rest = with_mirror
     if rest is None:
         raise MeasurementError(f"no strip found in frame {first} (no long horizontal line of contrast)", source)
     half = 0.5 * rest.thickness
