@@ -24,6 +24,11 @@ CASES = {
     "open-fold-dust-vignetting-jpeg": (FOLD, dict(dust=8, vignetting=0.3, jpeg_quality=85)),
     "flat-no-scale-12bit-defocus": (dict(n_frames=40, scale_given=False, drop_radius_mm=0.6),
                                     dict(bit_depth=12, defocus_px=1.2)),
+    # the strip wrapping the drop on a mirror, its thickness not given (none is, here): the strip and
+    # its reflection one band at rest; the wet zone, 6 of the 8 mm, dark above (the drop) and below
+    # (its reflection).  It was lost (130 px worst frame on noise draw 3, 4.5 px on this one)
+    "wrap-shiny-support": (dict(fold="wrap", spreading_max_mm=6.0, spreading_relax=0.0),
+                           dict(support="reflective")),
 }
 
 

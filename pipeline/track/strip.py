@@ -1260,8 +1260,13 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             # near a dark support with no gap showing under the strip (no lower edge): it lies
             # on the support (a gap would show the background; blurred, from about 1 px)
             y_f = floor[0] * nodes[:, 0] + floor[1]
+            covered = o_t > 0.7 * state.level
+            if wet is not None:
+                # (the wet zone's upper edge is the drop's, masked: liquid covers it, even where the
+                # level above is the meniscus's corner, half the drop's, next to a contact line)
+                covered |= (s_nodes > wet[0] - 2.0) & (s_nodes < wet[1] + 2.0)
             hidden_low = (y_f - nodes[:, 1] < FLOOR_SNAP_PX) & ~both & ~np.isfinite(bot) & ~np.isfinite(top) \
-                & (o_t > 0.7 * state.level)
+                & covered
             # below it something as dark as the strip (a shiny support's mirror image, a black
             # support): it stays where it lies until a gap shows under it
             resting = hidden_low & (o_b > RESTING_DARK * state.level)
@@ -1289,7 +1294,11 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
                 w[free] = 0.0
                 delta[free] = 0.0
             delta = np.where(lying, (nodes[:, 1] - y_f) / np.maximum(-q[:, 1], 0.5), delta)
-            delta = np.where(resting, 0.0, delta)
+            # a resting node stays where it lay in the last frame, not where the last motion would
+            # carry it: nothing in the image stops it there, and the prediction's drift added up
+            # frame after frame (wrapping fold on a shiny support: the nodes next to the contact
+            # lines 1 px high, then 7 px)
+            delta = np.where(resting, 0.0 if previous is None else np.sum((previous - nodes) * q, axis=1), delta)
             w = np.where(lying | resting, 0.5, w)
             # a lone edge facing the support across the narrow gap where a wrapped strip leaves it:
             # the level beyond it is the gap's, not the support's
