@@ -17,6 +17,7 @@ from pipeline.bench.track import GRID_CONDITIONS, TARGETS, grid_point, track_gri
 POINTS = [
     ("backlit", "fold-open"),
     ("frontlit", "fold-open"),
+    ("frontlit + vignetting 0.4", "fold-open"),
     ("no support", "fold-open"),
     ("dust 10", "fold-open"),
     ("vignetting 0.4", "flat"),

@@ -41,6 +41,34 @@ def test_rest_detection_subpixel_row_ends_and_thickness():
     assert abs(st.thickness - h) < 0.3 and st.thickness_clean
 
 
+@pytest.mark.parametrize("vignetting", [0.0, 0.4])
+def test_front_light_feature_map_does_not_depend_on_vignetting(vignetting):
+    """Front light, the background lit by the same lamp (level 0.08 of the range): vignetting scales
+    features and background alike.  The strip's feature level along its length stays within 5 % of
+    its median (with F = 1 - (1 - raw) / B it fell by 18 % towards the strip's ends, which were then
+    found 20-30 px short: 25 px worst-frame centreline on the robustness grid), and without
+    vignetting the map is that one's within 0.03."""
+    from pipeline.synth import Optics, Scenario
+    from pipeline.synth.render import Renderer
+    from pipeline.track.image import Normalizer
+    sc = Scenario(strip_row_px=170.3)
+    op = Optics(noise=0.0, lighting="frontlit", vignetting=vignetting)
+    img = Renderer(sc, op, seed=2).frame(0)
+    norm = make_normalizer(img, op.full_scale, feature_px=0.6 * min(img.shape))
+    assert norm.invert and norm.lit_background
+    f = norm(img)
+    x0, row = sc.origin_px
+    cols = np.arange(int(x0) + 6, int(x0 + sc.strip_length_mm / sc.mm_per_px) - 6)
+    level = f[int(round(row)), cols]
+    assert np.max(np.abs(level / np.median(level) - 1)) < 0.05
+    unlit = Normalizer(norm.full_scale, True, norm.background)(img)
+    if vignetting == 0.0:
+        assert np.max(np.abs(f - unlit)) < 0.03
+    else:
+        ref = unlit[int(round(row)), cols]
+        assert np.max(np.abs(ref / np.median(ref) - 1)) > 0.15    # the case this is about
+
+
 def test_no_strip_found():
     rng = np.random.default_rng(1)
     img = art.to_uint8(art.render((H, W), None, 4.0, (250, 70, 30), rng=rng))

@@ -56,6 +56,7 @@ GRID_PRESETS = {"flat": dict(fold="none"), "fold-open": dict(fold="open"),
 GRID_CONDITIONS = {
     "backlit": ({}, {}),
     "frontlit": ({}, dict(lighting="frontlit")),
+    "frontlit + vignetting 0.4": ({}, dict(lighting="frontlit", vignetting=0.4)),
     "reflective support": ({}, dict(support="reflective")),
     "no support": ({}, dict(support="none")),
     "noise 4 %": ({}, dict(noise=0.04)),

@@ -4,7 +4,9 @@ Every later step works on the *feature map* ``F = 1 - I / B`` where ``I`` is a
 frame with the features made dark (a bright-on-dark recording is inverted
 first) and ``B`` the smooth background estimated from the first frame.  In a
 backlit image ``F`` is the opacity (0 on the background, near 1 on the drop
-and the strip) and does not depend on vignetting.
+and the strip) and does not depend on vignetting.  Under front light with a
+lit background ``F`` is the features' brightness over the background's,
+rescaled (:class:`Normalizer`), which does not depend on vignetting either.
 """
 
 from __future__ import annotations
@@ -29,16 +31,31 @@ class Normalizer:
         True when the features are brighter than the background (front-lit).
     background : ndarray, shape (H, W), float32
         Background level of the (possibly inverted) frame, in [0, 1].
+    lit_background : bool
+        Front light only: the background is lit by the same light as the
+        features (not black), so its level ``b = 1 - B`` maps the
+        illumination: ``F = s (raw/fs - b) / b``, the features' brightness
+        over the background's, which vignetting or an uneven lamp (a
+        multiplicative field) leaves unchanged; ``s = b_m / (1 - b_m)`` (b_m
+        the median of b) keeps ``F`` as ``(raw/fs - b) / (1 - b)`` where the
+        light is even.  False: ``F = 1 - (1 - raw/fs) / B``.
     """
 
     full_scale: float
     invert: bool
     background: np.ndarray
+    lit_background: bool = False
 
     def __post_init__(self):
         # F = offset + gain * raw, precomputed per pixel
         inv = (1.0 / (self.full_scale * self.background.astype(np.float64)))
-        if self.invert:   # F = 1 - (1 - raw/fs) / B
+        if self.invert and self.lit_background:
+            b = 1.0 - self.background.astype(np.float64)
+            b_m = float(np.median(b))
+            bc = np.maximum(b, FRONT_LIGHT_FLOOR * b_m)
+            s = b_m / (1.0 - b_m)
+            gain, offset = s / (self.full_scale * bc), -s * b / bc
+        elif self.invert:   # F = 1 - (1 - raw/fs) / B
             gain, offset = inv, 1.0 - 1.0 / self.background.astype(np.float64)
         else:             # F = 1 - (raw/fs) / B
             gain, offset = -inv, np.ones_like(inv)
@@ -53,6 +70,13 @@ class Normalizer:
         f *= self._gain
         f += self._offset
         return f
+
+
+#: front light: the background's level, where at least this fraction of the range (median), maps
+#: the illumination (below it, a black background, the noise and the camera's black level would)
+FRONT_LIGHT_LIT = 0.02
+#: ... floored at this fraction of its median (a shadow or a dark corner is not the light's falloff)
+FRONT_LIGHT_FLOOR = 0.4
 
 
 @njit(cache=True)
@@ -263,7 +287,8 @@ def make_normalizer(first: np.ndarray, full_scale: float, feature_px: float | No
     if feature_px is None:
         feature_px = min(first.shape) / 3.0
     bg = estimate_background(img, feature_px)
-    return Normalizer(full_scale=float(full_scale), invert=bool(invert), background=bg)
+    lit = bool(invert and float(np.median(1.0 - bg)) >= FRONT_LIGHT_LIT)
+    return Normalizer(full_scale=float(full_scale), invert=bool(invert), background=bg, lit_background=lit)
 
 
 def sample(img: np.ndarray, x: np.ndarray, y: np.ndarray, fill: float = np.nan) -> np.ndarray:
