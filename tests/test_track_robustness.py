@@ -18,6 +18,8 @@ POINTS = [
     ("backlit", "fold-open"),
     ("frontlit", "fold-open"),
     ("frontlit + vignetting 0.4", "fold-open"),
+    # 11 % of the strip's level a pixel: the rest line placed with the thickness had broken off
+    ("frontlit + noise 4 %", "fold-open"),
     ("no support", "fold-open"),
     ("dust 10", "fold-open"),
     ("vignetting 0.4", "flat"),

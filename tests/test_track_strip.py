@@ -10,8 +10,8 @@ from scipy.spatial import cKDTree
 from pipeline.track import artificial as art
 from pipeline.track.image import make_normalizer
 from pipeline.track.strip import (StripState, arc_length, bridge_hidden, lost_end_nodes, measure_rest,
-                                  mirrored_thickness, reacquire_end, resample, self_touching,
-                                  strip_over_mirror, support_surface_beside, update_strip)
+                                  mirrored_thickness, reacquire_end, resample, resting_thickness,
+                                  self_touching, strip_over_mirror, support_surface_beside, update_strip)
 
 H, W = 256, 512
 
@@ -167,6 +167,29 @@ def test_no_mirror_on_a_matte_support(optics):
     else:   # only a support nearly as dark as the strip may go unmeasured
         assert optics.get("support_level") == 0.2
     assert mirrored_thickness(f, rest) is None
+
+
+@pytest.mark.parametrize("defocus", [0.0, 1.2])
+def test_resting_strip_placed_from_the_support_surface(defocus):
+    """A strip on a grey support, its thickness not given: under a 1.2 px defocus the band's lower edge
+    (the crossing between the strip's level and the support's) moves down, the band is 4.32 px wide and
+    its centre 0.17 px low.  The surface seen beside the strip is at the band's foot, so the strip rests
+    on it: its thickness from the upper edge down to the surface is h within 0.15 px, and the rest line
+    half of that under the upper edge is the truth's within 0.1 px (0.02 px; 0.07 px in focus, where
+    the band gives 0.06 px).  No resting thickness on a mirror
+    (the surface inside the band) or without a support."""
+    sc, f = _first_frame(defocus_px=defocus)
+    h = sc.strip_thickness_mm / sc.mm_per_px
+    rest = measure_rest(f)
+    t = resting_thickness(f, rest)
+    assert t == pytest.approx(h, abs=0.15)
+    st = measure_rest(f, thickness_hint=t)
+    assert np.all(np.abs(st.nodes[:, 1] - sc.origin_px[1]) < 0.1)
+    if defocus:
+        assert np.median(rest.nodes[:, 1]) - sc.origin_px[1] > 0.1       # the band's centre, low
+    for optics in (dict(support="reflective"), dict(support="none")):
+        _, g = _first_frame(**optics)
+        assert resting_thickness(g, measure_rest(g)) is None
 
 
 def test_strip_stays_on_a_shiny_support_under_the_drop():

@@ -57,6 +57,7 @@ GRID_CONDITIONS = {
     "backlit": ({}, {}),
     "frontlit": ({}, dict(lighting="frontlit")),
     "frontlit + vignetting 0.4": ({}, dict(lighting="frontlit", vignetting=0.4)),
+    "frontlit + noise 4 %": ({}, dict(lighting="frontlit", noise=0.04)),
     "reflective support": ({}, dict(support="reflective")),
     "no support": ({}, dict(support="none")),
     "noise 4 %": ({}, dict(noise=0.04)),

@@ -695,24 +695,11 @@ def support_surface_beside(feature: np.ndarray, rest: StripState) -> float | Non
     return float(np.mean(found))
 
 
-def mirrored_thickness(feature: np.ndarray, rest: StripState) -> float | None:
-    """The strip's thickness (px) where the band found at rest is the strip over its mirror image.
-
-    A strip lies on its support: its lower face is the support's surface.  Where
-    that surface, measured beside the strip (:func:`support_surface_beside`), lies
-    inside the dark band found at rest, more than a quarter of the band's
-    thickness above its foot, the band's lower part is the strip's reflection in a
-    shiny support.  The strip is then the part above the surface: its thickness
-    is the surface's depth under the band's upper edge, measured again here (the
-    band's edges are searched about its darkest row, which may lie in the
-    reflection), the median over the strip's columns, and the band's foot must lie
-    as far below the surface (within 35 %: the reflection is as thick as the
-    strip).  None otherwise.
-    """
-    off = support_surface_beside(feature, rest)
+def _depth_under_top(feature: np.ndarray, rest: StripState, off: float) -> float | None:
+    """Depth (px) of the support's surface (``off`` below the rest line) under the band's upper edge:
+    per column of the strip clear of its ends, the half-way crossing between the level above the
+    band and the band's peak above the surface; the median, or None over too few columns."""
     t = float(rest.thickness)
-    if off is None or not (-0.5 * t < off < 0.25 * t):
-        return None
     a, b = np.polyfit(rest.nodes[:, 0], rest.nodes[:, 1], 1)
     xl, xr = float(rest.nodes[0, 0]), float(rest.nodes[-1, 0])
     cols = np.arange(np.ceil(xl) + MIRROR_END_MARGIN_PX, np.floor(xr) - MIRROR_END_MARGIN_PX + 1)
@@ -736,7 +723,48 @@ def mirrored_thickness(feature: np.ndarray, rest: StripState) -> float | None:
         tops.append(up[i] + (p0 - mid[k]) / (p0 - p1) * (up[1] - up[0]))
     if len(tops) < MIRROR_MIN_COLUMNS:
         return None
-    thick = float(np.median(tops))
+    return float(np.median(tops))
+
+
+def resting_thickness(feature: np.ndarray, rest: StripState) -> float | None:
+    """The strip's thickness (px) from the support's surface where the band found at rest ends on it.
+
+    Where the surface beside the strip (:func:`support_surface_beside`) lies at the
+    band's foot (within a quarter of its thickness), the strip rests on it: its
+    thickness is the surface's depth under the band's upper edge
+    (:func:`_depth_under_top`).  Unlike the band's own width it does not take the
+    lower edge from the crossing between the strip's level and the support's,
+    which a defocus moves (a 4 px strip under a 1.2 px blur: 4.37 px wide, the
+    rest line 0.14 px low).  None otherwise.
+    """
+    off = support_surface_beside(feature, rest)
+    t = float(rest.thickness)
+    if off is None or abs(off - 0.5 * t) > 0.25 * t:
+        return None
+    return _depth_under_top(feature, rest, off)
+
+
+def mirrored_thickness(feature: np.ndarray, rest: StripState) -> float | None:
+    """The strip's thickness (px) where the band found at rest is the strip over its mirror image.
+
+    A strip lies on its support: its lower face is the support's surface.  Where
+    that surface, measured beside the strip (:func:`support_surface_beside`), lies
+    inside the dark band found at rest, more than a quarter of the band's
+    thickness above its foot, the band's lower part is the strip's reflection in a
+    shiny support.  The strip is then the part above the surface: its thickness
+    is the surface's depth under the band's upper edge, measured again here (the
+    band's edges are searched about its darkest row, which may lie in the
+    reflection), the median over the strip's columns, and the band's foot must lie
+    as far below the surface (within 35 %: the reflection is as thick as the
+    strip).  None otherwise.
+    """
+    off = support_surface_beside(feature, rest)
+    t = float(rest.thickness)
+    if off is None or not (-0.5 * t < off < 0.25 * t):
+        return None
+    thick = _depth_under_top(feature, rest, off)
+    if thick is None:
+        return None
     # a mirror image is as thick as the strip: the band's foot lies as far below the surface
     if abs((0.5 * t - off) - thick) > 0.35 * thick:
         return None
@@ -809,6 +837,14 @@ def _upper_band_row(f: np.ndarray, strong: np.ndarray, h: int, thickness_hint: f
     return float(r), float(rowscore[r])
 
 
+def _longest_run(present: np.ndarray) -> int:
+    """Length of the longest run of True, gaps of a few columns closed (median over 9)."""
+    p = median_filter(present.astype(np.uint8), size=9, mode="nearest") > 0
+    runs = np.diff(np.concatenate([[0], p.astype(int), [0]]))
+    starts, ends = np.nonzero(runs == 1)[0], np.nonzero(runs == -1)[0]
+    return int((ends - starts).max()) if starts.size else 0
+
+
 def _rest_along_line(f: np.ndarray, line: tuple[float, float], min_fraction: float,
                      thickness_hint: float | None):
     """One pass of :func:`measure_rest`: the strip's edges searched along the normals of the line
@@ -833,10 +869,25 @@ def _rest_along_line(f: np.ndarray, line: tuple[float, float], min_fraction: flo
         top, bot, core, out_t, out_b = edges_along_normals(f, nodes, normals, half_guess, None, 4.0,
                                                           min_contrast=0.1)
     # the line: darker than what lies on both sides of it
-    level0 = float(np.percentile(core, 90))
     # (below it may be lighter, a dark support, or a shiny support's mirror image)
-    present = ((core - out_t) > 0.15 * level0) & (core > 0.75 * level0) & \
-        (((core - out_b) > 0.08 * level0) | (out_b > core + 0.04 * level0))
+    def line_present(lv):
+        return ((core - out_t) > 0.15 * lv) & (core > 0.75 * lv) & \
+            (((core - out_b) > 0.08 * lv) | (out_b > core + 0.04 * lv))
+
+    level0 = float(np.percentile(core, 90))
+    present = line_present(level0)
+    # the 90th percentile over the columns is lifted by noise: at 11 % of the strip's level a pixel
+    # (front light, noise 4 %) a column's level fell below 0.75 of it on a fifth to a third of the
+    # strip's columns, and its run broke (42-127 and 261-342 of 42-342; the recording lost, 55-140 px).
+    # Where the median over the columns darker than above gives a run over 10 % longer, that is the
+    # level (not always: more lenient, it let the run of a backlit strip at 6 % noise run 7 px past
+    # its end)
+    dark = (core - out_t) > 0.15 * level0
+    if dark.sum() >= min_fraction * w:
+        level_m = float(np.median(core[dark]))
+        present_m = line_present(level_m)
+        if _longest_run(present_m) > 1.1 * _longest_run(present):
+            level0, present = level_m, present_m
     both = np.isfinite(top) & np.isfinite(bot) & present
     mirrored = False
     if both.sum() < min_fraction * w:

@@ -29,7 +29,8 @@ from pipeline.track.image import (Linearizer, StuckPixels, frame_quality, make_n
 from pipeline.track.settings import TrackSettings
 from pipeline.track.strip import (MENISCUS_PX, REACQUIRE_WINDOWS, LOST_END_NODES, StripState, arc_length,
                                   even_spacing, lost_end_nodes, measure_rest, mirrored_thickness, reacquire_end,
-                                  resample, strip_over_mirror, update_strip)
+                                  resample, resting_thickness, strip_over_mirror, tangents_normals,
+                                  update_strip)
 from pipeline.track.trajectory import fit_ballistic, impact_instant
 
 FRAME_COLUMNS = ["frame", "time_s", "phase", "drop_x_mm", "drop_z_mm", "drop_radius_mm", "contact_left_mm",
@@ -261,6 +262,26 @@ def _first_unreadable(rec, start: int, n: int) -> tuple[int, PipelineError] | No
 REST_THICKNESS_RANGE = (0.5, 2.0)
 
 
+def _over_the_run(hinted: StripState | None, plain: StripState | None, thickness: float) -> StripState | None:
+    """The rest line found with a known thickness, over the run of columns found without it where
+    that is longer by more than 3 %.
+
+    The search along the line the thickness places (half of it under the upper edge) judges each
+    column on one sample of the strip's level: at 11 % noise a pixel (front light, noise 4 % of the
+    range) the level test failed on 20-36 % of the columns and the run broke (columns 116-318 of
+    42-342; the recording lost, 75 px).  The line found without the thickness, the strip's band, has
+    the same upper edge: the line is placed ``thickness / 2`` under it, between that band's ends.
+    """
+    if hinted is None or plain is None or hinted.length >= 0.97 * plain.length or \
+            not (REST_THICKNESS_RANGE[0] * thickness <= plain.thickness <= REST_THICKNESS_RANGE[1] * thickness):
+        return hinted
+    nodes = plain.nodes.copy()
+    t, _ = tangents_normals(nodes)
+    nodes[:, 1] += 0.5 * (thickness - plain.thickness) / np.maximum(np.abs(t[:, 0]), 1e-6)
+    return StripState(nodes=nodes, thickness=float(thickness), level=hinted.level, length=plain.length,
+                      thickness_clean=False)
+
+
 def _thickness_hint(strip_thickness_mm: float | None, mm_per_px: float | None) -> float | None:
     """The strip's thickness in px from the metadata (h / mm_per_px), or None.
 
@@ -440,7 +461,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
             # a dark mirror image over a support almost as dark: the search at the strip's centre
             # takes no column for a line; the strip is the known thickness above the surface
             with_hint = strip_over_mirror(F0, rest, hint)
-        rest = with_hint or rest
+        rest = _over_the_run(with_hint, rest, hint) or rest
     elif rest is not None:
         # without the thickness: a shiny support's mirror image makes one band with the strip, twice
         # its thickness; the support's surface beside the strip, inside the band, tells them apart
@@ -453,6 +474,17 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
                             f"is taken as the {mirrored:.2f} px above the support's surface, which is "
                             f"measured beside the strip (give strip_thickness_mm to set it)")
             rest = with_mirror
+        else:
+            # the strip resting on a support seen beside it: the rest line from its upper edge and
+            # the support's surface (a defocus moves the crossing between the strip's level and the
+            # support's, the lower edge: 0.14 px low at a 1.2 px blur); the thickness the edges
+            # show (the blurred width) is kept for the edge search
+            resting = resting_thickness(F0, rest)
+            with_surface = None if resting is None else \
+                _over_the_run(measure_rest(F0, thickness_hint=resting), rest, resting)
+            if with_surface is not None:
+                with_surface.thickness = rest.thickness
+                rest = with_surface
     if rest is None:
         raise MeasurementError(f"no strip found in frame {first} (no long horizontal line of contrast)", source)
     half = 0.5 * rest.thickness
