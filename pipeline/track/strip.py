@@ -574,7 +574,8 @@ MENISCUS_PX = 4.0
 
 
 def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
-                 min_fraction: float = 0.15, thickness_hint: float | None = None) -> StripState | None:
+                 min_fraction: float = 0.15, thickness_hint: float | None = None,
+                 slope: float | None = None) -> StripState | None:
     """Find the flat strip at rest in a feature map.
 
     Parameters
@@ -587,6 +588,9 @@ def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
     thickness_hint : float, optional
         Known thickness (px), used when the lower edge cannot be measured
         against a clean background (dark or shiny support).
+    slope : float, optional
+        The strip's tilt (dy/dx) where already known (a first pass on the same
+        frame): the tilt search is skipped.
 
     Returns
     -------
@@ -605,16 +609,18 @@ def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
     # upper-most strong band is darkest along its whole length
     xc = 0.5 * (w - 1)
     best_guess = None
-    for slope in np.tan(np.deg2rad(np.arange(-REST_TILT_MAX_DEG, REST_TILT_MAX_DEG + 1e-9, REST_TILT_STEP_DEG))):
-        g = f if slope == 0.0 else cv2.warpAffine(
-            f, np.array([[1.0, 0.0, 0.0], [slope, 1.0, -slope * xc]]), (w, h),
+    slopes = np.tan(np.deg2rad(np.arange(-REST_TILT_MAX_DEG, REST_TILT_MAX_DEG + 1e-9, REST_TILT_STEP_DEG))) \
+        if slope is None else [float(slope)]
+    for sl in slopes:
+        g = f if sl == 0.0 else cv2.warpAffine(
+            f, np.array([[1.0, 0.0, 0.0], [sl, 1.0, -sl * xc]]), (w, h),
             flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
         y_row = _upper_band_row(g, strong, h, thickness_hint)
         if y_row is None:
             continue
         if best_guess is None or y_row[1] > best_guess[2] + 1e-6 or \
-                (abs(y_row[1] - best_guess[2]) <= 1e-6 and abs(slope) < abs(best_guess[0])):
-            best_guess = (float(slope), y_row[0], y_row[1])
+                (abs(y_row[1] - best_guess[2]) <= 1e-6 and abs(sl) < abs(best_guess[0])):
+            best_guess = (float(sl), y_row[0], y_row[1])
     if best_guess is None:
         return None
     slope, y_guess, _ = best_guess

@@ -445,11 +445,13 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
     F0 = norm(f0)
     H, W = F0.shape
     rest = measure_rest(F0)
+    # the tilt found there is not searched for again when the rest line is sought with a thickness
+    tilt = None if rest is None else float(np.polyfit(rest.nodes[:, 0], rest.nodes[:, 1], 1)[0])
     hint = _thickness_hint(strip_thickness_mm, mm_per_px)
     if hint is not None:
         # the known thickness tells a strip on a shiny support from the double band
         # it makes with its reflection, and a defocused strip from its blur
-        with_hint = measure_rest(F0, thickness_hint=hint)
+        with_hint = measure_rest(F0, thickness_hint=hint, slope=tilt)
         if with_hint is None and rest is not None and not (REST_THICKNESS_RANGE[0] * hint <= rest.thickness
                                                             <= REST_THICKNESS_RANGE[1] * hint):
             # the only line found is no strip of the known thickness (the support's edge under a
@@ -466,7 +468,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
         # without the thickness: a shiny support's mirror image makes one band with the strip, twice
         # its thickness; the support's surface beside the strip, inside the band, tells them apart
         mirrored = mirrored_thickness(F0, rest)
-        with_mirror = None if mirrored is None else (measure_rest(F0, thickness_hint=mirrored)
+        with_mirror = None if mirrored is None else (measure_rest(F0, thickness_hint=mirrored, slope=tilt)
                                                      or strip_over_mirror(F0, rest, mirrored))
         if with_mirror is not None:
             warnings.append(f"the support mirrors the strip (a shiny support): the dark band at rest, "
@@ -481,7 +483,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
             # show (the blurred width) is kept for the edge search
             resting = resting_thickness(F0, rest)
             with_surface = None if resting is None else \
-                _over_the_run(measure_rest(F0, thickness_hint=resting), rest, resting)
+                _over_the_run(measure_rest(F0, thickness_hint=resting, slope=tilt), rest, resting)
             if with_surface is not None:
                 with_surface.thickness = rest.thickness
                 rest = with_surface
