@@ -658,9 +658,13 @@ MIRROR_MIN_COLUMNS = 8
 #: this much lighter than the band (a support as dark as the band hides the band's foot)
 MIRROR_MIN_STEP = 0.05
 MIRROR_SUPPORT_CONTRAST = 0.15
+#: ... for a strip resting on the support, where only the surface's row is wanted (a 1.5 px defocus
+#: brings the strip's level within 0.14 of the support's)
+RESTING_SUPPORT_CONTRAST = 0.05
 
 
-def support_surface_beside(feature: np.ndarray, rest: StripState) -> float | None:
+def support_surface_beside(feature: np.ndarray, rest: StripState,
+                           contrast: float = MIRROR_SUPPORT_CONTRAST) -> float | None:
     """Row offset (px, down) of the support's surface from the rest line, measured beside the strip.
 
     On each side clear of the strip's ends (by ``MIRROR_END_MARGIN_PX``) the median
@@ -669,8 +673,10 @@ def support_surface_beside(feature: np.ndarray, rest: StripState) -> float | Non
     is its half-way crossing, sub-pixel (the last one, below a speck over the
     support).  None where no side shows a step of ``MIRROR_MIN_STEP`` (no support
     beside the strip: it spans the image, or the support is as light as the
-    background), where the support is nearly as dark as the strip, or where the
-    two sides disagree by more than a pixel.
+    background), where the support is not lighter than the band by ``contrast``
+    (``MIRROR_SUPPORT_CONTRAST`` to tell a mirror; ``RESTING_SUPPORT_CONTRAST``
+    for a strip resting on it), or where the two sides disagree by more than a
+    pixel.
     """
     h, w = feature.shape
     a, b = np.polyfit(rest.nodes[:, 0], rest.nodes[:, 1], 1)
@@ -687,7 +693,7 @@ def support_surface_beside(feature: np.ndarray, rest: StripState) -> float | Non
         prof = np.nanmedian(sample(feature, np.repeat(cols[:, None], depth.size, 1), ys, fill=np.nan), axis=0)
         above = float(np.nanmedian(prof[depth < -t - 4.0]))
         below = float(np.nanmedian(prof[depth > t + 4.0]))
-        if not (below - above > MIRROR_MIN_STEP and below < rest.level - MIRROR_SUPPORT_CONTRAST):
+        if not (below - above > MIRROR_MIN_STEP and below < rest.level - contrast):
             continue
         mid = 0.5 * (above + below)
         up = np.nonzero((prof[:-1] < mid) & (prof[1:] >= mid))[0]
@@ -743,7 +749,7 @@ def resting_thickness(feature: np.ndarray, rest: StripState) -> float | None:
     which a defocus moves (a 4 px strip under a 1.2 px blur: 4.37 px wide, the
     rest line 0.14 px low).  None otherwise.
     """
-    off = support_surface_beside(feature, rest)
+    off = support_surface_beside(feature, rest, RESTING_SUPPORT_CONTRAST)
     t = float(rest.thickness)
     if off is None or abs(off - 0.5 * t) > 0.25 * t:
         return None
