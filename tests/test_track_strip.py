@@ -125,13 +125,14 @@ def _first_frame(**optics):
     return sc, make_normalizer(img, op.full_scale, feature_px=0.6 * min(img.shape))(img)
 
 
-@pytest.mark.parametrize("reflectivity", [0.3, 0.6, 0.9])
+@pytest.mark.parametrize("reflectivity", [0.3, 0.6, 0.9, 0.95])
 def test_shiny_support_found_without_the_thickness(reflectivity):
-    """Without strip_thickness_mm, a strip on a mirror and its reflection are one band 1.6-1.9 h thick,
+    """Without strip_thickness_mm, a strip on a mirror and its reflection are one band 1.6-1.9 h thick
+    (at reflectance 0.95 the support beside the strip is 0.03 of the range below the background),
     its centre at the support's surface (what the tracker took for the strip, and lost once it
     lifted).  The support's surface seen beside the strip lies inside the band, so the band is the
     strip over its mirror image: the thickness from the band's top down to that surface is h within
-    0.1 px, and the strip that thickness above the surface is the truth's rest line within 0.15 px."""
+    0.1 px (0.2 px at 0.95), and the strip that thickness above the surface is the truth's rest line within 0.15 px."""
     sc, f = _first_frame(support="reflective", reflectivity=reflectivity)
     h = sc.strip_thickness_mm / sc.mm_per_px
     rest = measure_rest(f)
@@ -141,7 +142,8 @@ def test_shiny_support_found_without_the_thickness(reflectivity):
     assert off is not None and np.polyval(np.polyfit(rest.nodes[:, 0], rest.nodes[:, 1], 1), 100.0) + off \
         == pytest.approx(surface, abs=0.15)
     t = mirrored_thickness(f, rest)
-    assert t == pytest.approx(h, abs=0.1)
+    # (the surface's crossing on a step of 0.03 of the range, at 0.95, within 0.2 px)
+    assert t == pytest.approx(h, abs=0.1 if reflectivity <= 0.9 else 0.2)
     # the strip from the band: its lower face on the surface, between the band's ends
     st = strip_over_mirror(f, rest, t)
     assert np.all(np.abs(st.nodes[:, 1] - sc.origin_px[1]) < 0.15)

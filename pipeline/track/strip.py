@@ -654,9 +654,11 @@ def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
 MIRROR_END_MARGIN_PX = 6
 #: columns beside the strip needed to place the support's surface there
 MIRROR_MIN_COLUMNS = 8
-#: the support beside the strip must be at least this much darker than the background above it, and
-#: this much lighter than the band (a support as dark as the band hides the band's foot)
-MIRROR_MIN_STEP = 0.05
+#: the support beside the strip must be at least this much darker than the background above it
+#: (a mirror of reflectance 0.95: 0.03; without a support the median profiles' step is within
+#: 0.006, at 4 % noise too), and this much lighter than the band (a support as dark as the band
+#: hides the band's foot)
+MIRROR_MIN_STEP = 0.02
 MIRROR_SUPPORT_CONTRAST = 0.15
 #: ... for a strip resting on the support, where only the surface's row is wanted (a 1.5 px defocus
 #: brings the strip's level within 0.14 of the support's)
