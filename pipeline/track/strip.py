@@ -800,11 +800,17 @@ def strip_over_mirror(feature: np.ndarray, rest: StripState, thickness: float) -
     if off is None:
         return None
     nodes = rest.nodes.copy()
-    t, _n = tangents_normals(nodes)
-    nodes[:, 1] += off - 0.5 * thickness / np.maximum(np.abs(t[:, 0]), 1e-6)
+    nodes[:, 1] += off - rows_across(nodes, 0.5 * thickness)
     level = float(np.nanmedian(sample(feature, nodes[:, 0], nodes[:, 1], fill=np.nan)))
     return StripState(nodes=nodes, thickness=float(thickness), level=level, length=rest.length,
                       thickness_clean=False)
+
+
+def rows_across(nodes: np.ndarray, d: float) -> np.ndarray:
+    """Per node, the shift along the image's rows that moves a nearly horizontal chain by ``d`` px
+    across itself (``d`` over the cosine of its tilt)."""
+    t, _ = tangents_normals(nodes)
+    return d / np.maximum(np.abs(t[:, 0]), 1e-6)
 
 
 def _row_percentile(a: np.ndarray, q: float) -> np.ndarray:
@@ -851,11 +857,17 @@ def _upper_band_row(f: np.ndarray, strong: np.ndarray, h: int, thickness_hint: f
     return float(r), float(rowscore[r])
 
 
-def _longest_run(present: np.ndarray) -> int:
-    """Length of the longest run of True, gaps of a few columns closed (median over 9)."""
+def _present_runs(present: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(starts, ends) of the runs of True (end exclusive), gaps of a few noisy columns closed
+    (a median over 9 columns)."""
     p = median_filter(present.astype(np.uint8), size=9, mode="nearest") > 0
     runs = np.diff(np.concatenate([[0], p.astype(int), [0]]))
-    starts, ends = np.nonzero(runs == 1)[0], np.nonzero(runs == -1)[0]
+    return np.nonzero(runs == 1)[0], np.nonzero(runs == -1)[0]
+
+
+def _longest_run(present: np.ndarray) -> int:
+    """Length of the longest run of :func:`_present_runs`, 0 without one."""
+    starts, ends = _present_runs(present)
     return int((ends - starts).max()) if starts.size else 0
 
 
@@ -943,10 +955,7 @@ def _rest_along_line(f: np.ndarray, line: tuple[float, float], min_fraction: flo
     level = float(np.median(core[both]))
     cy = np.where(both, yl - 0.5 * (top + bot) * nq, np.nan)
     # the strip's extent: the longest run of columns where the line is present
-    # (gaps of a few noisy columns closed)
-    present = median_filter(present.astype(np.uint8), size=9, mode="nearest") > 0
-    runs = np.diff(np.concatenate([[0], present.astype(int), [0]]))
-    starts, ends = np.nonzero(runs == 1)[0], np.nonzero(runs == -1)[0]
+    starts, ends = _present_runs(present)
     if starts.size == 0:
         return None   # no column shows a line darker than the background above it
     longest = int(np.argmax(ends - starts))

@@ -29,7 +29,7 @@ from pipeline.track.image import (Linearizer, StuckPixels, frame_quality, make_n
 from pipeline.track.settings import TrackSettings
 from pipeline.track.strip import (MENISCUS_PX, REACQUIRE_WINDOWS, LOST_END_NODES, StripState, arc_length,
                                   even_spacing, lost_end_nodes, measure_rest, mirrored_thickness, reacquire_end,
-                                  resample, resting_thickness, strip_over_mirror, tangents_normals,
+                                  resample, resting_thickness, rows_across, strip_over_mirror,
                                   update_strip)
 from pipeline.track.trajectory import fit_ballistic, impact_instant
 
@@ -276,8 +276,7 @@ def _over_the_run(hinted: StripState | None, plain: StripState | None, thickness
             not (REST_THICKNESS_RANGE[0] * thickness <= plain.thickness <= REST_THICKNESS_RANGE[1] * thickness):
         return hinted
     nodes = plain.nodes.copy()
-    t, _ = tangents_normals(nodes)
-    nodes[:, 1] += 0.5 * (thickness - plain.thickness) / np.maximum(np.abs(t[:, 0]), 1e-6)
+    nodes[:, 1] += rows_across(nodes, 0.5 * (thickness - plain.thickness))
     return StripState(nodes=nodes, thickness=float(thickness), level=hinted.level, length=plain.length,
                       thickness_clean=False)
 
