@@ -451,3 +451,66 @@ def ray_directions(n_rays: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     for a in out:
         a.flags.writeable = False
     return out
+
+
+
+
+#: a frame departs from the last one kept where more than this fraction of its pixels lies outside
+#: the range that frame shows around them (see :func:`departure`); in the robustness grid's
+#: recordings (fast closing arms, wrapping strips, small drops) at most 0.34 % of a frame departs
+#: from the frame before, in the full-size ones 0.16 %
+CORRUPT_FRACTION = 0.01
+#: ... the neighbourhood, px: what moves by up to this between frames stays inside the range
+TRANSIENT_REACH_PX = 8
+#: ... the sampling step, px
+TRANSIENT_STEP = 2
+
+
+@dataclass(frozen=True)
+class LocalRange:
+    """The range of a feature map's values around each pixel (sampled), see :func:`departure`."""
+    lo: np.ndarray
+    hi: np.ndarray
+    step: int
+
+    @classmethod
+    def of(cls, feature: np.ndarray, reach: float = TRANSIENT_REACH_PX, step: int = TRANSIENT_STEP) -> "LocalRange":
+        f = np.ascontiguousarray(feature[::step, ::step])
+        k = 2 * max(1, int(round(reach / step))) + 1
+        kernel = np.ones((k, k), np.uint8)
+        return cls(cv2.erode(f, kernel), cv2.dilate(f, kernel), step)
+
+
+def departure(reference: LocalRange, frame: np.ndarray, threshold: float) -> float:
+    """Fraction of a feature map's pixels outside the range a reference frame shows around them.
+
+    A pixel counts where ``frame`` lies below the smallest or above the
+    largest value the reference takes within its neighbourhood (``reach``
+    px, :class:`LocalRange`) by more than ``threshold``.  Whatever moves by
+    up to ``reach`` between the two frames (a drop, a strip arm sweeping
+    across, the drop's refraction spot) finds its own value nearby in the
+    reference (a thin arm sweeping faster leaves a trail of pixels counted,
+    a small fraction of the frame); a decoding error or a transfer glitch puts
+    values where the reference has nothing like them.
+
+    Parameters
+    ----------
+    reference : LocalRange
+    frame : ndarray, shape (H, W), float32
+    threshold : float
+        Departure counted, in feature-map units.
+    """
+    f = frame[::reference.step, ::reference.step]
+    return float(_departure(reference.lo, reference.hi, f, np.float32(threshold)))
+
+
+@njit(cache=True)
+def _departure(lo, hi, f, thr):
+    h, w = f.shape
+    cnt = 0
+    for i in range(h):
+        for j in range(w):
+            v = f[i, j]
+            if v > hi[i, j] + thr or v < lo[i, j] - thr:
+                cnt += 1
+    return cnt / max(h * w, 1)

@@ -6,7 +6,6 @@ reads a recording and its metadata first.  See docs/track.md for the methods.
 
 from __future__ import annotations
 
-import itertools
 import math
 import os
 from dataclasses import dataclass, field
@@ -24,8 +23,8 @@ from pipeline.progress import progress as progress_bar
 from pipeline.track.contact import (PREDICTION_SIGMA_PX, ContactHold, contact_velocity, crossing_slope,
                                     fuse_with_prediction, jump_limits, measure_contacts, project)
 from pipeline.track.drop import Circle, fit_drop, rough_drop
-from pipeline.track.image import (Linearizer, StuckPixels, frame_quality, make_normalizer, overlay_bands,
-                                  sample)
+from pipeline.track.image import (CORRUPT_FRACTION, Linearizer, LocalRange, StuckPixels, departure, frame_quality,
+                                  make_normalizer, overlay_bands, sample)
 from pipeline.track.settings import TrackSettings
 from pipeline.track.strip import (MENISCUS_PX, REACQUIRE_WINDOWS, LOST_END_NODES, StripState, arc_length,
                                   even_spacing, lost_end_nodes, measure_rest, mirrored_thickness, reacquire_end,
@@ -260,6 +259,84 @@ def _first_unreadable(rec, start: int, n: int) -> tuple[int, PipelineError] | No
 #: thickness lies within these multiples of it (blur widens a thin strip's half-way edges: 1.3 h at
 #: a 2 px defocus on a 4 px strip)
 REST_THICKNESS_RANGE = (0.5, 2.0)
+
+
+#: a pixel departs from its neighbouring frames (see :func:`_feature_frames`) by more than this
+#: fraction of the strip's level, and by more than this many times the feature map's noise
+CORRUPT_CONTRAST = 0.5
+CORRUPT_NOISE = 6.0
+#: the longest run of corrupt frames looked for
+CORRUPT_RUN_MAX = 3
+#: frames at the end of a recording, with no later frame to compare with, are corrupt where they
+#: depart by more than this many times CORRUPT_FRACTION from the last frame kept
+CORRUPT_END = 5.0
+
+
+def _feature_frames(raw, first: int, F0: np.ndarray, features, full_scale: float, usable: np.ndarray,
+                    saturated: np.ndarray, threshold: float, corrupt: list, bar=None):
+    """The feature maps of the usable frames, in order, corrupt frames left out.
+
+    Yields ``(i, F)``: ``first`` with ``F0``, then every later frame of
+    ``raw`` (frames ``first + 1`` on) that carries an image
+    (:func:`pipeline.track.image.frame_quality`; ``usable`` and ``saturated``
+    are filled in) and is not corrupt.  A frame garbled by a decoding or
+    transfer error would otherwise be tracked like any other, and the strip,
+    followed from frame to frame, lost from there on.
+
+    Each frame is compared with the last frame kept
+    (:func:`pipeline.track.image.departure`: the fraction of its pixels
+    outside the range that frame shows around them, by more than
+    ``threshold``).  A frame departing by more than ``CORRUPT_FRACTION``
+    is held back; when, within ``CORRUPT_RUN_MAX`` frames, a frame comes
+    back to the last one kept (departing by at most a quarter as much, or
+    by less than ``CORRUPT_FRACTION``), the frames held back were corrupt:
+    they are marked unusable and listed in ``corrupt`` as ``(i, departure)``.
+    Otherwise the scene itself changed and they are kept.  Frames held back
+    at the end of the recording are corrupt where they depart by more than
+    ``CORRUPT_END`` times ``CORRUPT_FRACTION``.  Each frame is decoded once;
+    at most ``CORRUPT_RUN_MAX`` feature maps are held at a time.
+    """
+    yield first, F0
+    ref = LocalRange.of(F0)
+    held: list[tuple[int, np.ndarray, float]] = []
+
+    def drop_held():
+        for i, _, d in held:
+            usable[i] = False
+            corrupt.append((i, d))
+        held.clear()
+
+    for i, img in enumerate(raw, start=first + 1):
+        if bar is not None:
+            bar.update(1)
+        usable[i], saturated[i] = frame_quality(img, full_scale)
+        if not usable[i]:
+            continue
+        F = features(img)
+        del img
+        d = departure(ref, F, threshold)
+        if held and d <= max(CORRUPT_FRACTION, 0.25 * min(h[2] for h in held)):
+            drop_held()           # back to the last frame kept: those held back were corrupt
+            yield i, F
+            ref = LocalRange.of(F)
+            continue
+        if held and len(held) >= CORRUPT_RUN_MAX:
+            for k, Fk, _ in held:   # no way back: the scene changed, the frames are kept
+                yield k, Fk
+            ref = LocalRange.of(held[-1][1])
+            held.clear()
+            d = departure(ref, F, threshold)
+        if d > CORRUPT_FRACTION or held:
+            held.append((i, F, d))
+            continue
+        yield i, F
+        ref = LocalRange.of(F)
+    for k, Fk, d in held:
+        if d > CORRUPT_END * CORRUPT_FRACTION:
+            usable[k] = False
+            corrupt.append((k, d))
+        else:
+            yield k, Fk
 
 
 def _over_the_run(hinted: StripState | None, plain: StripState | None, thickness: float) -> StripState | None:
@@ -542,21 +619,16 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
     seed = None
     clipped_frames = []
     lost_strip = []
+    corrupt: list[tuple[int, float]] = []
     bar = progress_bar(total=n, desc="frames tracked", unit="frame") if progress else None
     try:
         if bar is not None:
-            bar.update(first)
-        stream = itertools.chain([f0], frames.iter_frames(first + 1, n))
+            bar.update(first + 1)
         del f0
-        for i, img in enumerate(stream, start=first):
-            if bar is not None:
-                bar.update(1)
-            if i > first:
-                usable[i], saturated[i] = frame_quality(img, full_scale)
-                if not usable[i]:
-                    continue
-            F = F0 if i == first else norm(prepare(img))
-            del img
+        stream = _feature_frames(frames.iter_frames(first + 1, n), first, F0,
+                                 lambda img: norm(prepare(img)), full_scale, usable, saturated,
+                                 max(CORRUPT_CONTRAST * rest.level, CORRUPT_NOISE * noise), corrupt, bar)
+        for i, F in stream:
             # --- strip (predicted with the last motion)
             new = _track_strip(F, state, prev_nodes if contact_started else None, s, prev_contacts,
                                (a_line, b_line + 0.05), noise)
@@ -678,9 +750,16 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
         worst = int(np.argmax(saturated))
         quality_warn.append(f"{n_sat} frame(s) have more than 1 % saturated pixels (worst: frame {worst}, "
                             f"{100 * saturated[worst]:.1f} %)")
-    if (~usable).sum() > first:
-        bad = [i for i in range(first, n) if not usable[i]]
+    corrupt_frames = {k for k, _ in corrupt}
+    if (~usable).sum() > first + len(corrupt_frames):
+        bad = [i for i in range(first, n) if not usable[i] and i not in corrupt_frames]
         quality_warn.append(f"{len(bad)} blank or unusable frame(s) skipped (first: frame {bad[0]})")
+    if corrupt:
+        k0, d0 = corrupt[0]
+        quality_warn.append(f"{len(corrupt)} corrupt frame(s) skipped (first: frame {k0}, where "
+                            f"{100 * d0:.0f} % of the image departs from the frames around it, which agree: a "
+                            f"decoding or transfer error); frames: {', '.join(str(k) for k, _ in corrupt[:20])}"
+                            f"{' ...' if len(corrupt) > 20 else ''}")
     warnings[quality_at:quality_at] = quality_warn
 
     # ---------------------------------------------------------------- drop summary
