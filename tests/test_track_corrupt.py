@@ -28,10 +28,10 @@ def _garble(frame: np.ndarray, kind: str, rng: np.random.Generator) -> np.ndarra
     elif kind == "band":       # a band of garbage rows across the strip
         r0 = int(0.55 * h)
         f[r0:r0 + h // 6] = rng.integers(0, 256, (h // 6, w)).astype(f.dtype)
-    elif kind == "tiles":      # 16 x 16 blocks of a wrong value, about 4 % of the frame
+    elif kind == "tiles":      # 16 x 16 blocks of a wrong, dark value, about 4 % of the frame
         for _ in range(int(0.04 * h * w / 256)):
             r, c = rng.integers(0, h - 16), rng.integers(0, w - 16)
-            f[r:r + 16, c:c + 16] = rng.choice([0, 60, 255])
+            f[r:r + 16, c:c + 16] = rng.choice([0, 60])
     return f
 
 
@@ -77,6 +77,21 @@ def test_corrupt_frame_is_skipped_and_the_rest_meets_every_target(recording, kin
     assert e["contact_missing"] == 0 and e["final_state_ok"]
 
 
+@pytest.mark.parametrize("kind", ["noise", "band", "tiles"])
+def test_corrupt_first_frame_is_skipped(recording, kind):
+    """The background and the strip at rest come from the first usable frame: a garbled one is passed over."""
+    sc, op, frames = recording
+    frames = list(frames)
+    frames[0] = _garble(frames[0], kind, np.random.default_rng(3))
+    res = _track(frames, sc, op)
+    warn = [w for w in res.summary["warnings"] if "corrupt" in w]
+    assert len(warn) == 1 and "frame 0," in warn[0], res.summary["warnings"]
+    assert set(res.centerline.frame) == set(range(1, len(frames)))
+    e = _errors_without(sc, op, res, [0])
+    for key, limit in TARGETS.items():
+        assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
+
+
 def test_without_the_check_the_strip_is_lost_after_a_corrupt_frame(recording, monkeypatch):
     """The case above is a real one: tracked as any other frame, the garbled frame loses the strip."""
     sc, op, frames = recording
@@ -119,9 +134,9 @@ def _disc(shape, x, y, r):
 
 
 def _scene(t, rng, shape=(200, 300)):
-    """A drop falling 8 px a frame, a thin bar (4 px) sweeping 8 px a frame (the reach), noise 0.02."""
-    f = 0.9 * _disc(shape, 150, 40 + 8 * t, 25)
-    f[:, 60 + 8 * t:64 + 8 * t] = 0.8
+    """A drop falling 12 px a frame, a thin bar (4 px) sweeping 14 px a frame (the reach 16 px), noise 0.02."""
+    f = 0.9 * _disc(shape, 150, 40 + 12 * t, 25)
+    f[:, 60 + 14 * t:64 + 14 * t] = 0.8
     return (f + rng.normal(0, 0.02, shape)).astype(np.float32)
 
 

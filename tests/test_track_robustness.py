@@ -302,6 +302,8 @@ def test_lamp_flicker_and_exposure_jitter(lighting, amplitude, jitter):
     for key, limit in TARGETS.items():
         assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
     assert e["contact_missing"] == 0 and e["final_state_ok"]
+    # a frame's gain is no corruption (the first frame's check rescales the raw frames to their range)
+    assert not [w for w in res.summary["warnings"] if "corrupt" in w]
 
 
 @pytest.mark.parametrize("condition, preset, gamma", [("backlit", "fold-open", 0.45),

@@ -457,13 +457,13 @@ def ray_directions(n_rays: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 #: a frame departs from the last one kept where more than this fraction of its pixels lies outside
 #: the range that frame shows around them (see :func:`departure`); in the robustness grid's
-#: recordings (fast closing arms, wrapping strips, small drops) at most 0.34 % of a frame departs
-#: from the frame before, in the full-size ones 0.16 %
+#: recordings (fast closing arms, wrapping strips, small drops) at most 0.024 % of a frame departs
+#: from the frame before, in the demo's 0.29 % (a drop falling 9 px a frame)
 CORRUPT_FRACTION = 0.01
 #: ... the neighbourhood, px: what moves by up to this between frames stays inside the range
-TRANSIENT_REACH_PX = 8
+TRANSIENT_REACH_PX = 16
 #: ... the sampling step, px
-TRANSIENT_STEP = 2
+TRANSIENT_STEP = 4
 
 
 @dataclass(frozen=True)

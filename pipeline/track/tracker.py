@@ -269,7 +269,51 @@ CORRUPT_NOISE = 6.0
 CORRUPT_RUN_MAX = 3
 #: frames at the end of a recording, with no later frame to compare with, are corrupt where they
 #: depart by more than this many times CORRUPT_FRACTION from the last frame kept
-CORRUPT_END = 5.0
+CORRUPT_END = 2.0
+
+
+def _first_sound(frames, first: int, f0: np.ndarray, n: int, full_scale: float, usable: np.ndarray,
+                 saturated: np.ndarray, corrupt: list) -> tuple[int, np.ndarray]:
+    """The first usable frame that is not corrupt, and its raw image.
+
+    The background and the strip at rest come from the first usable frame,
+    which :func:`_feature_frames` does not judge.  It is compared with the
+    next usable frame, both raw frames rescaled to their own 1-99 % range
+    (a lamp's flicker or exposure jitter drops out): where it departs from
+    it (:func:`pipeline.track.image.departure`, by more than a quarter of the
+    range and 6 noise levels) over more than ``CORRUPT_FRACTION`` of its
+    pixels while the frame after that departs from the same frame by at most
+    ``CORRUPT_FRACTION`` or a quarter as much, the frame is corrupt: marked
+    unusable, listed in ``corrupt``, and the next frame taken instead (up to
+    ``CORRUPT_RUN_MAX`` times).  Two or three more frames are read for it.
+    """
+    def rescaled(img):
+        r = np.asarray(img, np.float32)
+        lo, hi = np.percentile(r[::2, ::2], [1, 99])
+        return (r - np.float32(lo)) / np.float32(max(hi - lo, 1e-6 * full_scale))
+
+    for _ in range(CORRUPT_RUN_MAX):
+        nxt = []
+        for i, img in enumerate(frames.iter_frames(first + 1, n), start=first + 1):
+            if frame_quality(img, full_scale)[0]:
+                nxt.append((i, rescaled(img)))
+                if len(nxt) == 2:
+                    break
+        if len(nxt) < 2:
+            break
+        (i1, r1), (_, r2) = nxt
+        noise = float(1.4826 * np.median(np.abs(np.diff(r1[::2, ::2], axis=1))) / np.sqrt(2.0))
+        thr = max(0.25, CORRUPT_NOISE * noise)
+        ref = LocalRange.of(r1)
+        d0 = departure(ref, rescaled(f0), thr)
+        if d0 <= CORRUPT_FRACTION or departure(ref, r2, thr) > max(CORRUPT_FRACTION, 0.25 * d0):
+            break
+        usable[first] = False
+        corrupt.append((first, d0))
+        first = i1
+        f0 = next(iter(frames.iter_frames(i1, i1 + 1)))
+        usable[first], saturated[first] = frame_quality(f0, full_scale)
+    return first, f0
 
 
 def _feature_frames(raw, first: int, F0: np.ndarray, features, full_scale: float, usable: np.ndarray,
@@ -493,6 +537,8 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
         raise MeasurementError(f"all {n} frames are blank (all black, saturated or uniform)", source)
     if first > 0:
         warnings.append(f"frames 0-{first - 1} are blank; tracking starts at frame {first}")
+    corrupt: list[tuple[int, float]] = []
+    first, f0 = _first_sound(frames, first, f0, n, full_scale, usable, saturated, corrupt)
     quality_at = len(warnings)   # the warnings on the later frames' quality go here, after the pass
 
     # an information bar burnt into the frames (top or bottom rows of one value, text on it) is left out:
@@ -619,7 +665,6 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
     seed = None
     clipped_frames = []
     lost_strip = []
-    corrupt: list[tuple[int, float]] = []
     bar = progress_bar(total=n, desc="frames tracked", unit="frame") if progress else None
     try:
         if bar is not None:
@@ -751,8 +796,8 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
         quality_warn.append(f"{n_sat} frame(s) have more than 1 % saturated pixels (worst: frame {worst}, "
                             f"{100 * saturated[worst]:.1f} %)")
     corrupt_frames = {k for k, _ in corrupt}
-    if (~usable).sum() > first + len(corrupt_frames):
-        bad = [i for i in range(first, n) if not usable[i] and i not in corrupt_frames]
+    bad = [i for i in range(first, n) if not usable[i] and i not in corrupt_frames]
+    if bad:
         quality_warn.append(f"{len(bad)} blank or unusable frame(s) skipped (first: frame {bad[0]})")
     if corrupt:
         k0, d0 = corrupt[0]
