@@ -650,6 +650,186 @@ def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
                       thickness_clean=thick_clean)
 
 
+
+#: a strip found as a step of the support's upper edge (see :func:`shelf_rest`) stands at least this
+#: many px above the support's surface beside it ...
+SHELF_MIN_STEP_PX = 1.5
+#: ... and its top edge scatters about its line by at most this (px, robust sigma)
+SHELF_MAX_SCATTER_PX = 0.6
+#: ... and its run of columns is sought over at most this many columns (every k-th beyond)
+SHELF_MAX_COLUMNS = 512
+
+
+def _upper_edges(f: np.ndarray, mid: np.ndarray) -> np.ndarray:
+    """Per column, the upper edge (sub-pixel row) of the run above ``mid`` that reaches the image's
+    bottom, NaN where the bottom rows are not above it."""
+    h, w = f.shape
+    above = f > mid[None, :]
+    edge = np.full(w, np.nan)
+    for x in range(w):
+        col = above[:, x]
+        if not col[-3:].all():
+            continue
+        r = h - 1
+        while r > 0 and col[r - 1]:
+            r -= 1
+        if r == 0:
+            continue
+        p0, p1 = float(f[r - 1, x]), float(f[r, x])
+        edge[x] = r - (p1 - mid[x]) / (p1 - p0) if p1 != p0 else r - 0.5
+    return edge
+
+
+def _refined_edges(f: np.ndarray, edge: np.ndarray, mid: np.ndarray) -> np.ndarray:
+    """The upper edges of :func:`_upper_edges` again at the levels ``mid``: per column, from 1.5 px
+    inside the edge upwards to the first row at or below ``mid[x]`` (the edge kept where that start
+    is not above it)."""
+    h, w = f.shape
+    out = edge.copy()
+    for x in np.flatnonzero(np.isfinite(edge)):
+        r = min(h - 1, int(np.floor(edge[x] + 1.5)))
+        if f[r, x] <= mid[x]:
+            continue
+        while r > 0 and f[r - 1, x] > mid[x]:
+            r -= 1
+        if r == 0:
+            continue
+        p0, p1 = float(f[r - 1, x]), float(f[r, x])
+        out[x] = r - (p1 - mid[x]) / (p1 - p0) if p1 != p0 else r - 0.5
+    return out
+
+
+def shelf_rest(feature: np.ndarray, thickness_hint: float | None = None,
+               min_fraction: float = 0.15) -> StripState | None:
+    """The strip at rest on a support as dark as it, or darker: a step of the support's upper edge.
+
+    Where the strip is no darker than the support under it (both opaque in
+    a backlit view, or a grey strip on a black support) it makes no dark
+    line of its own: the only trace of it is the upper edge of the dark
+    region standing higher over the strip's columns by its thickness.  Per
+    column, the upper edge of the dark run that reaches the image's bottom
+    (the support; a falling drop above, separated by background, is left
+    out) is the half-way crossing of the dark region's level, to sub-pixel
+    (5-column median).  The strip is the run of columns, with background
+    columns of the support on at least one side, that splits those edges
+    best into two parallel lines (the most between-class variance, over
+    tilts of up to ``REST_TILT_MAX_DEG``): the support's surface beside it
+    and the strip's top, at least ``SHELF_MIN_STEP_PX`` higher.  Its
+    thickness is the step (within 0.5-2 times ``thickness_hint`` where
+    given), its centre half of it below its top, its ends where the step is
+    half made.
+
+    Returns
+    -------
+    StripState (``thickness_clean`` False), or None where there is no such
+    step: no dark region reaching the bottom over ``min_fraction`` of the
+    columns, no support beside the strip (``MIRROR_MIN_COLUMNS``), a step
+    under ``SHELF_MIN_STEP_PX`` or outside the hint's range, or a top edge
+    scattered by more than ``SHELF_MAX_SCATTER_PX``.
+    """
+    f = np.asarray(feature, np.float32)
+    h, w = f.shape
+    bottom = f[-3:].mean(axis=0)
+    dark = float(np.median(bottom))
+    if dark < 0.25:
+        return None
+    edge = _upper_edges(f, np.full(w, 0.5 * dark))
+    valid = np.isfinite(edge)
+    if valid.mean() < min_fraction:
+        return None
+    e = edge.copy()
+    e[valid] = median_filter(edge[valid], size=5, mode="nearest")
+    xs = np.arange(w, dtype=float)
+    # the run search over at most SHELF_MAX_COLUMNS columns (its cost grows as their square)
+    stride = max(1, int(np.ceil(np.count_nonzero(valid) / SHELF_MAX_COLUMNS)))
+    cols = np.flatnonzero(valid)[::stride]
+    n = cols.size
+    best = None
+    for sl in np.tan(np.deg2rad(np.arange(-REST_TILT_MAX_DEG, REST_TILT_MAX_DEG + 1e-9, REST_TILT_STEP_DEG))):
+        y = e[cols] - sl * xs[cols]
+        c1 = np.r_[0.0, np.cumsum(y)]
+        c2 = np.r_[0.0, np.cumsum(y * y)]
+        tot = c1[-1]
+        # runs cols[i:j] (j exclusive) as the strip: between-class variance of the two groups
+        i = np.arange(n)[:, None]
+        j = np.arange(1, n + 1)[None, :]
+        n_in = (j - i).astype(float)
+        n_out = n - n_in
+        ok = (j > i) & (stride * n_in >= min_fraction * w) & (stride * n_out >= MIRROR_MIN_COLUMNS)
+        if not ok.any():
+            continue
+        s_in = c1[j] - c1[i]
+        m_in = s_in / np.maximum(n_in, 1)
+        m_out = (tot - s_in) / np.maximum(n_out, 1)
+        score = np.where(ok & (m_out - m_in >= SHELF_MIN_STEP_PX), n_in * n_out * (m_out - m_in) ** 2, -1.0)
+        k = int(np.argmax(score))
+        if score.flat[k] <= 0:
+            continue
+        ki, kj = divmod(k, n)
+        nin = kj + 1 - ki
+        nout = n - nin
+        sq_in = c2[kj + 1] - c2[ki]
+        within = (sq_in - nin * m_in[ki, kj] ** 2) + (c2[-1] - sq_in - nout * m_out[ki, kj] ** 2)
+        if best is None or within < best[0]:
+            best = (within, float(sl), ki, kj + 1)
+    if best is None:
+        return None
+    _, sl, ki, kj = best
+    inside = np.zeros(w, bool)
+    inside[cols[ki]:cols[kj - 1] + 1] = True
+    cols = np.flatnonzero(valid)
+    out_c = cols[~inside[cols]]
+    in_c = cols[inside[cols]]
+    # the edges again, each at the half-way of its own level (the strip's, 1.5 px under its top; the
+    # support's, 3 px under its surface): at the support's half-way a darker strip's blurred top
+    # edge is crossed early (4 px strip, 0.6 px blur: 0.23 px thick, 0.11 px high)
+
+    lv = np.full(w, 0.5 * dark)
+    for group, depth in ((in_c, 1.5), (out_c, 3.0)):
+        yy = np.clip(edge[group] + depth, 0, h - 1)
+        lv[group] = 0.5 * float(np.median(sample(f, xs[group], yy, fill=0.0)))
+    edge = _refined_edges(f, edge, lv)
+    e = edge.copy()
+    ok_e = np.isfinite(edge)
+    e[ok_e] = median_filter(edge[ok_e], size=5, mode="nearest")
+    # the support's surface beside the strip, and the strip's top: lines of the same tilt
+    b_s = float(np.median(edge[out_c] - sl * xs[out_c]))
+    top = edge[in_c] - sl * xs[in_c]
+    b_t = float(np.median(top))
+    step = b_s - b_t
+    scatter = 1.4826 * float(np.median(np.abs(top - b_t)))
+    if step < SHELF_MIN_STEP_PX or scatter > SHELF_MAX_SCATTER_PX:
+        return None
+    if thickness_hint is not None and not (0.5 * thickness_hint <= step <= 2.0 * thickness_hint):
+        return None
+    keep = np.abs(top - b_t) <= 3.0 * max(scatter, 0.05)
+    if keep.sum() >= 2:
+        a_t, b_t = np.polyfit(xs[in_c][keep], edge[in_c][keep], 1)
+    else:
+        a_t = sl
+    # the ends: where the step is half made, between the last columns of each group
+    d = b_s + sl * xs - e          # the step above the support's surface, per column
+
+    def end(c, direction):
+        k = c
+        while 0 <= k + direction < w and np.isfinite(d[k + direction]) and d[k + direction] > 0.5 * step:
+            k += direction
+        k2 = k + direction
+        if not (0 <= k2 < w) or not np.isfinite(d[k2]):
+            return float(k)
+        f0, f1 = d[k] - 0.5 * step, d[k2] - 0.5 * step
+        return float(k + direction * (f0 / (f0 - f1) if f0 != f1 else 0.5))
+
+    xl, xr = end(int(in_c[0]), -1), end(int(in_c[-1]), +1)
+    m = max(8, int(round(xr - xl)) + 1)
+    xn = np.linspace(xl, xr, m)
+    nodes = np.column_stack([xn, a_t * xn + b_t + 0.5 * step])
+    rows = np.clip(np.rint(nodes[:, 1]).astype(int), 0, h - 1)
+    level = float(np.median(f[rows, np.clip(np.rint(xn).astype(int), 0, w - 1)]))
+    return StripState(nodes=nodes, thickness=float(step), level=level, length=float(arc_length(nodes)[-1]),
+                      thickness_clean=False)
+
+
 #: columns (px) left out next to the strip's ends when the support's surface is measured beside it
 MIRROR_END_MARGIN_PX = 6
 #: columns beside the strip needed to place the support's surface there

@@ -28,7 +28,7 @@ from pipeline.track.image import (CORRUPT_FRACTION, Linearizer, LocalRange, Stuc
 from pipeline.track.settings import TrackSettings
 from pipeline.track.strip import (MENISCUS_PX, REACQUIRE_WINDOWS, LOST_END_NODES, StripState, arc_length,
                                   even_spacing, lost_end_nodes, measure_rest, mirrored_thickness, reacquire_end,
-                                  resample, resting_thickness, rows_across, strip_over_mirror,
+                                  resample, resting_thickness, rows_across, shelf_rest, strip_over_mirror,
                                   update_strip)
 from pipeline.track.trajectory import fit_ballistic, impact_instant
 
@@ -402,6 +402,25 @@ def _over_the_run(hinted: StripState | None, plain: StripState | None, thickness
                       thickness_clean=False)
 
 
+#: the strip at rest found as a dark line and as a step of the support's edge agree within these
+#: (px: each end along the row, the centre's mean row); over the robustness grid they agree within
+#: 0.65 and 0.19 px
+SAME_REST_END_PX = 3.0
+SAME_REST_ROW_PX = 1.0
+#: a strip found only as the step of the support's edge is followed where its level (the fraction of
+#: the light it blocks, backlit) is at least this: on a support blocking 62 % or 94 %, strips
+#: blocking 56 % and more meet the targets flat and open (0.16-0.85 px worst frame), a strip blocking
+#: 50 % is bent 6-93 px where the drop lands on it (paler than the drop and the support around it)
+SHELF_MIN_LEVEL = 0.55
+
+
+def _same_rest(a: StripState, b: StripState) -> bool:
+    """Whether two rest lines found for the strip are the same (``SAME_REST_END_PX``, ``SAME_REST_ROW_PX``)."""
+    return bool(abs(a.nodes[0, 0] - b.nodes[0, 0]) <= SAME_REST_END_PX
+                and abs(a.nodes[-1, 0] - b.nodes[-1, 0]) <= SAME_REST_END_PX
+                and abs(float(np.mean(a.nodes[:, 1])) - float(np.mean(b.nodes[:, 1]))) <= SAME_REST_ROW_PX)
+
+
 def _thickness_hint(strip_thickness_mm: float | None, mm_per_px: float | None) -> float | None:
     """The strip's thickness in px from the metadata (h / mm_per_px), or None.
 
@@ -609,8 +628,30 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
             if with_surface is not None:
                 with_surface.thickness = rest.thickness
                 rest = with_surface
+    # a strip lying on a support seen beside it is also the step of the support's upper edge over
+    # its columns: a second look, which finds a strip no darker than its support (no dark line of
+    # its own) and overrules a line that disagrees with it
+    shelf = shelf_rest(F0, hint)
+    pale = None
+    if shelf is not None and shelf.level < SHELF_MIN_LEVEL:
+        pale, shelf = shelf, None   # too pale to be followed where the drop lands on it
+    if shelf is not None and (rest is None or not _same_rest(rest, shelf)):
+        what = ("no darker than the support under it" if rest is None else
+                f"not where the dark line found ({rest.nodes[0, 0]:.0f}-{rest.nodes[-1, 0]:.0f}, row "
+                f"{np.mean(rest.nodes[:, 1]):.1f}) lies")
+        warnings.append(f"the strip at rest is {what}: found as the {shelf.thickness:.1f} px step of the "
+                        f"support's upper edge over columns {shelf.nodes[0, 0]:.0f}-{shelf.nodes[-1, 0]:.0f}"
+                        + ("" if hint is not None else " (give strip_thickness_mm to check it)"))
+        rest = shelf
+    if rest is None and pale is not None:
+        raise MeasurementError(f"no strip found in frame {first} that can be followed: the only trace of one "
+                               f"is a {pale.thickness:.1f} px step of the support's upper edge over columns "
+                               f"{pale.nodes[0, 0]:.0f}-{pale.nodes[-1, 0]:.0f}, a strip paler than the support "
+                               f"under it (it blocks {100 * pale.level:.0f} % of the light; under "
+                               f"{100 * SHELF_MIN_LEVEL:.0f} % it is lost where the drop lands)", source)
     if rest is None:
-        raise MeasurementError(f"no strip found in frame {first} (no long horizontal line of contrast)", source)
+        raise MeasurementError(f"no strip found in frame {first} (no long horizontal line of contrast, and no "
+                               f"step of the support's upper edge)", source)
     half = 0.5 * rest.thickness
     # noise of the feature map, from pixel-to-pixel differences of the first frame
     noise = float(1.4826 * np.median(np.abs(np.diff(F0[::2, ::2], axis=1))) / np.sqrt(2.0))

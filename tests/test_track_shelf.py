@@ -1,0 +1,102 @@
+"""A strip no darker than its support: found as the step of the support's upper edge.
+
+Backlit, an opaque strip on an opaque support makes one dark region: the
+strip has no dark line of its own, and the only trace of it at rest is the
+support's upper edge standing higher, by its thickness, over its columns
+(before: "no strip found", or a line found in pieces and the recording lost).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy.ndimage import gaussian_filter
+
+from pipeline.bench.track import TARGETS, _errors, grid_point
+from pipeline.errors import MeasurementError
+from pipeline.synth import render_frames, truth_centerline, truth_frames, truth_summary
+from pipeline.track import track_frames
+from pipeline.track.strip import shelf_rest
+
+
+def _scene(strip_level, support_level=0.9, h=4.0, tilt_deg=2.0, x0=60.0, x1=300.0, width=384, blur=0.7,
+           seed=0):
+    """Feature map: a support below the line y = 150 + tan(tilt) (x - 192), the strip (h thick, x0..x1)
+    lying on it; anti-aliased by 8x supersampling, blurred, noise 0.02."""
+    H, W, k = 220, width, 8
+    yy, xx = np.mgrid[0:H * k, 0:W * k] / k + 0.5 / k - 0.5
+    t = np.tan(np.deg2rad(tilt_deg))
+    surf = 150.0 + t * (xx - 192.0)
+    f = np.where(yy >= surf, support_level, 0.0)
+    on = (yy >= surf - h) & (yy < surf) & (xx >= x0) & (xx < x1)
+    f = np.where(on, strip_level, f)
+    f = f.reshape(H, k, W, k).mean(axis=(1, 3))
+    f = gaussian_filter(f, blur) + np.random.default_rng(seed).normal(0, 0.02, (H, W))
+    centre = lambda x: 150.0 + t * (x - 192.0) - 0.5 * h   # noqa: E731
+    return f.astype(np.float32), centre
+
+
+@pytest.mark.parametrize("strip_level", [0.9, 0.75, 1.0])
+def test_shelf_finds_the_strip_on_a_support_as_dark_or_darker(strip_level):
+    f, centre = _scene(strip_level)
+    r = shelf_rest(f)
+    assert r is not None
+    assert abs(r.thickness - 4.0) < 0.2
+    # the centre along its whole length, and the ends
+    assert np.max(np.abs(r.nodes[:, 1] - centre(r.nodes[:, 0]))) < 0.1
+    assert abs(r.nodes[0, 0] - 60.0) < 0.5 and abs(r.nodes[-1, 0] - 300.0) < 0.5
+    assert r.thickness_clean is False
+    with_hint = shelf_rest(f, thickness_hint=4.0)
+    assert with_hint is not None and abs(with_hint.nodes[:, 1].mean() - r.nodes[:, 1].mean()) < 1e-9
+    assert shelf_rest(f, thickness_hint=10.0) is None       # a 4 px step is no 10 px strip
+
+
+def test_shelf_needs_a_support_beside_the_strip_and_a_step():
+    f, _ = _scene(0.9, x0=0.0, x1=384.0)       # the strip spans the whole width: no surface beside it
+    assert shelf_rest(f) is None
+    f, _ = _scene(0.9, h=0.0)                  # the support alone
+    assert shelf_rest(f) is None
+    f, _ = _scene(0.9, support_level=0.0)      # no support: nothing dark reaches the bottom
+    assert shelf_rest(f) is None
+
+
+def _track(sc, op, thickness=True):
+    frames = list(render_frames(sc, op, seed=3))
+    res = track_frames(frames, fps=sc.fps, strip_length_mm=sc.strip_length_mm, mm_per_px=sc.mm_per_px,
+                       gravity_m_s2=sc.gravity_m_s2,
+                       strip_thickness_mm=sc.strip_thickness_mm if thickness else None, full_scale=op.full_scale)
+    tf = truth_frames(sc)
+    return res, _errors(sc, op, res, tf, truth_centerline(sc), truth_summary(sc, tf, op))
+
+
+@pytest.mark.parametrize("strip, support, preset, thickness", [
+    (0.05, 0.05, "flat", False),            # as dark as the support (both opaque)
+    (0.05, 0.05, "fold-open", True),
+    (0.05, 0.05, "fold-closing", True),
+    (0.35, 0.3, "flat", True),              # a grey strip on a slightly darker support
+    (0.35, 0.3, "fold-open", False),
+    (0.35, 0.3, "fold-closing", True),
+    (0.25, 0.05, "fold-open", True),        # the dark line had run past the strip's end (86 px)
+    (0.25, 0.3, "flat", True),              # the dark line found in pieces (147 px)
+])
+def test_strip_no_darker_than_its_support_meets_every_target(strip, support, preset, thickness):
+    sc, op = grid_point("backlit", preset)
+    op = dataclasses.replace(op, strip_level=strip, support_level=support)
+    res, e = _track(sc, op, thickness)
+    assert any("step of the support's upper edge" in w for w in res.summary["warnings"])
+    for key, limit in TARGETS.items():
+        assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
+    assert e["contact_missing"] == 0 and e["final_state_ok"]
+
+
+def test_a_strip_much_paler_than_its_support_is_a_clear_error():
+    """Blocking half the light on a support blocking 62 %: found at rest, but lost where the drop lands
+    (6-93 px): refused with a reason, not tracked wrong."""
+    sc, op = grid_point("backlit", "flat")
+    op = dataclasses.replace(op, strip_level=0.4, support_level=0.3)
+    frames = list(render_frames(sc, op, seed=3))
+    with pytest.raises(MeasurementError, match="paler than the support"):
+        track_frames(frames, fps=sc.fps, strip_length_mm=sc.strip_length_mm, mm_per_px=sc.mm_per_px,
+                     strip_thickness_mm=sc.strip_thickness_mm, full_scale=op.full_scale)
