@@ -632,8 +632,11 @@ def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
             if found is None:
                 return None
             break
-        if found is not None and again[6] - again[5] <= found[6] - found[5]:
-            break   # the run no longer grows
+        if found is not None and again[6] - again[5] < found[6] - found[5]:
+            break   # the run shrinks
+        if found is not None and again[6] - again[5] == found[6] - found[5]:
+            found = again   # the run no longer grows: the pass along the line found last
+            break
         found = again
         a, b = found[0], found[1]
         if max(abs(b - line[1]), abs((a - line[0]) * (w - 1) + b - line[1])) < 0.5:
@@ -1051,6 +1054,10 @@ def _longest_run(present: np.ndarray) -> int:
     return int((ends - starts).max()) if starts.size else 0
 
 
+#: a band found at rest this thick (px) or more is searched again with its own half thickness
+THICK_REST_PX = 7.0
+
+
 def _rest_along_line(f: np.ndarray, line: tuple[float, float], min_fraction: float,
                      thickness_hint: float | None):
     """One pass of :func:`measure_rest`: the strip's edges searched along the normals of the line
@@ -1066,6 +1073,15 @@ def _rest_along_line(f: np.ndarray, line: tuple[float, float], min_fraction: flo
     normals = np.tile([a0 * nq, -nq], (w, 1))
     top, bot, core, out_t, out_b = edges_along_normals(f, nodes, normals, half_guess, None, 4.0,
                                                       min_contrast=0.1)
+    width0 = top - bot
+    if np.isfinite(width0).mean() > min_fraction and np.nanmedian(width0) >= THICK_REST_PX:
+        # a thick strip (a strong magnification): the levels beyond its edges, taken 2.5-5 px
+        # beyond the guessed half thickness, lay inside it, and no edge pair was clean (10 px:
+        # the centre 0.1-0.7 px high, 0.86 px with the thickness known); searched again with
+        # the half thickness found
+        half_guess = 0.5 * float(np.nanmedian(width0))
+        top, bot, core, out_t, out_b = edges_along_normals(f, nodes, normals, half_guess, None, 4.0,
+                                                          min_contrast=0.1)
     if thickness_hint is not None and np.isfinite(top).mean() > min_fraction:
         # the darkest row may lie in a shiny support's reflection, under the strip:
         # search again h/2 below the upper edge found

@@ -406,7 +406,7 @@ def _over_the_run(hinted: StripState | None, plain: StripState | None, thickness
 #: (px: each end along the row, the centre's mean row); over the robustness grid they agree within
 #: 0.65 and 0.19 px
 SAME_REST_END_PX = 3.0
-SAME_REST_ROW_PX = 1.0
+SAME_REST_ROW_PX = 0.5
 #: a strip found only as the step of the support's edge is followed where its level (the fraction of
 #: the light it blocks, backlit) is at least this: on a support blocking 62 % or 94 %, strips
 #: blocking 56 % and more meet the targets flat and open (0.16-0.85 px worst frame), a strip blocking
