@@ -27,6 +27,11 @@ POINTS = [
     ("no scale", "fold-open"),
     ("16 bit", "flat"),
     ("strip 3 px", "fold-open"),
+    # a strong magnification: the rest line had been taken 0.7-0.9 px high
+    ("strip 10 px", "fold-open"),
+    # an opaque strip on an opaque support: found as the step of the support's edge (was: no strip found)
+    ("strip as dark as its support", "fold-open"),
+    ("strip as dark as its support", "fold-closing"),
     ("R 25 px", "fold-open"),
     ("defocus 1.5 px + exposure 0.8", "flat"),
     ("defocus 1.5 px + exposure 0.8", "fold-open"),
@@ -200,6 +205,29 @@ def test_tilted_camera(condition, preset, degrees):
     assert s["final_state"] == truth["final_state"]
     assert abs(s["strip_stretch_max"]) < 0.01
     assert s["strip_rest_angle_deg"] == pytest.approx(degrees, abs=0.05)
+
+
+@pytest.mark.parametrize("condition", ["backlit", "frontlit", "no support"])
+def test_thick_strip_at_rest(condition):
+    """A 10 px strip (a strong magnification), flat: the levels beyond its edges had been taken inside
+    it (2.5-5 px beyond a guessed 1.5 px half thickness) and the line found from a first pass kept:
+    the whole strip 0.92, 0.74 and 0.57 px high in every frame."""
+    import dataclasses
+
+    from pipeline.bench.track import _errors
+    from pipeline.synth import render_frames, truth_centerline, truth_frames, truth_summary
+    from pipeline.track import track_frames
+
+    sc, op = grid_point(condition, "flat")
+    sc = dataclasses.replace(sc, strip_thickness_mm=10 * sc.mm_per_px)
+    frames = list(render_frames(sc, op, seed=3))
+    res = track_frames(frames, fps=sc.fps, strip_length_mm=sc.strip_length_mm, mm_per_px=sc.mm_per_px,
+                       gravity_m_s2=sc.gravity_m_s2, strip_thickness_mm=sc.strip_thickness_mm,
+                       full_scale=op.full_scale)
+    tf = truth_frames(sc)
+    e = _errors(sc, op, res, tf, truth_centerline(sc), truth_summary(sc, tf, op))
+    assert e["centerline_worst_rms_px"] < 0.25
+    assert abs(res.summary["strip_thickness_px"] - 10.0) < 0.3
 
 
 def test_strip_paler_than_its_support_is_a_clear_error():

@@ -73,6 +73,10 @@ GRID_CONDITIONS = {
     "16 bit": ({}, dict(bit_depth=16)),
     "strip 3 px": (dict(strip_thickness_mm=0.06), {}),
     "strip 6 px": (dict(strip_thickness_mm=0.12), {}),
+    # a strong magnification
+    "strip 10 px": (dict(strip_thickness_mm=0.2), {}),
+    # an opaque strip on an opaque support (backlit): one dark region, the strip only a step of its edge
+    "strip as dark as its support": ({}, dict(strip_level=0.05, support_level=0.05)),
     "R 25 px": (dict(drop_radius_mm=0.5, spreading_max_mm=1.3), {}),
     "R 60 px, 512 px wide": (dict(drop_radius_mm=1.2, spreading_max_mm=2.8, width_px=512, height_px=256,
                                   strip_length_mm=8.0), {}),

@@ -683,6 +683,41 @@ def _upper_edges(f: np.ndarray, mid: np.ndarray) -> np.ndarray:
     return edge
 
 
+def _best_split(y: np.ndarray, stride: int, min_in: float, min_out: float,
+                i_range: tuple[int, int] | None = None, j_range: tuple[int, int] | None = None):
+    """The run ``y[i:j]`` that splits ``y`` best into two groups, the run the lower by at least
+    ``SHELF_MIN_STEP_PX``: (within-group sum of squares, i, j) or None.  ``stride``: columns per
+    value (for the run's and the rest's least sizes ``min_in``, ``min_out`` in columns);
+    ``i_range``, ``j_range``: the ends looked at (default: all)."""
+    n = y.size
+    c1 = np.r_[0.0, np.cumsum(y)]
+    c2 = np.r_[0.0, np.cumsum(y * y)]
+    tot = c1[-1]
+    i = np.arange(*(i_range or (0, n)))[:, None]
+    j = np.arange(*(j_range or (1, n + 1)))[None, :]
+    i = i[i[:, 0] < n]
+    j = j[:, j[0] <= n]
+    if i.size == 0 or j.size == 0:
+        return None
+    n_in = (j - i).astype(float)
+    n_out = n - n_in
+    ok = (j > i) & (stride * n_in >= min_in) & (stride * n_out >= min_out)
+    if not ok.any():
+        return None
+    s_in = c1[j] - c1[i]
+    m_in = s_in / np.maximum(n_in, 1)
+    m_out = (tot - s_in) / np.maximum(n_out, 1)
+    score = np.where(ok & (m_out - m_in >= SHELF_MIN_STEP_PX), n_in * n_out * (m_out - m_in) ** 2, -1.0)
+    k = int(np.argmax(score))
+    if score.flat[k] <= 0:
+        return None
+    a, b = divmod(k, score.shape[1])
+    ki, kj = int(i[a, 0]), int(j[0, b])
+    sq_in = c2[kj] - c2[ki]
+    within = (sq_in - n_in[a, b] * m_in[a, b] ** 2) + (c2[-1] - sq_in - n_out[a, b] * m_out[a, b] ** 2)
+    return float(within), ki, kj
+
+
 def _refined_edges(f: np.ndarray, edge: np.ndarray, mid: np.ndarray) -> np.ndarray:
     """The upper edges of :func:`_upper_edges` again at the levels ``mid``: per column, from 1.5 px
     inside the edge upwards to the first row at or below ``mid[x]`` (the edge kept where that start
@@ -743,40 +778,35 @@ def shelf_rest(feature: np.ndarray, thickness_hint: float | None = None,
     e = edge.copy()
     e[valid] = median_filter(edge[valid], size=5, mode="nearest")
     xs = np.arange(w, dtype=float)
-    # the run search over at most SHELF_MAX_COLUMNS columns (its cost grows as their square)
-    stride = max(1, int(np.ceil(np.count_nonzero(valid) / SHELF_MAX_COLUMNS)))
-    cols = np.flatnonzero(valid)[::stride]
-    n = cols.size
+    # the run search: the tilt over every ~128th part of the columns (its cost grows as their
+    # square), then the run's ends over at most SHELF_MAX_COLUMNS columns near those found
+    valid_cols = np.flatnonzero(valid)
+    stride = max(1, int(np.ceil(valid_cols.size / SHELF_MAX_COLUMNS)))
+    coarse = max(stride, int(np.ceil(valid_cols.size / 128)))
+    min_in, min_out = min_fraction * w, MIRROR_MIN_COLUMNS
     best = None
+    cols_c = valid_cols[::coarse]
     for sl in np.tan(np.deg2rad(np.arange(-REST_TILT_MAX_DEG, REST_TILT_MAX_DEG + 1e-9, REST_TILT_STEP_DEG))):
-        y = e[cols] - sl * xs[cols]
-        c1 = np.r_[0.0, np.cumsum(y)]
-        c2 = np.r_[0.0, np.cumsum(y * y)]
-        tot = c1[-1]
-        # runs cols[i:j] (j exclusive) as the strip: between-class variance of the two groups
-        i = np.arange(n)[:, None]
-        j = np.arange(1, n + 1)[None, :]
-        n_in = (j - i).astype(float)
-        n_out = n - n_in
-        ok = (j > i) & (stride * n_in >= min_fraction * w) & (stride * n_out >= MIRROR_MIN_COLUMNS)
-        if not ok.any():
-            continue
-        s_in = c1[j] - c1[i]
-        m_in = s_in / np.maximum(n_in, 1)
-        m_out = (tot - s_in) / np.maximum(n_out, 1)
-        score = np.where(ok & (m_out - m_in >= SHELF_MIN_STEP_PX), n_in * n_out * (m_out - m_in) ** 2, -1.0)
-        k = int(np.argmax(score))
-        if score.flat[k] <= 0:
-            continue
-        ki, kj = divmod(k, n)
-        nin = kj + 1 - ki
-        nout = n - nin
-        sq_in = c2[kj + 1] - c2[ki]
-        within = (sq_in - nin * m_in[ki, kj] ** 2) + (c2[-1] - sq_in - nout * m_out[ki, kj] ** 2)
-        if best is None or within < best[0]:
-            best = (within, float(sl), ki, kj + 1)
+        found = _best_split(e[cols_c] - sl * xs[cols_c], coarse, min_in, min_out)
+        if found is not None and (best is None or found[0] < best[0]):
+            best = (found[0], float(sl), found[1], found[2])
     if best is None:
         return None
+    _, sl, ki_c, kj_c = best
+    cols = valid_cols[::stride]
+    if coarse > stride:
+        r = 2 * (coarse // stride) + 1
+        i0 = int(np.searchsorted(cols, cols_c[ki_c]))
+        j0 = int(np.searchsorted(cols, cols_c[kj_c - 1])) + 1
+        fine = _best_split(e[cols] - sl * xs[cols], stride, min_in, min_out,
+                           (max(0, i0 - r), i0 + r + 1), (max(1, j0 - r), min(cols.size, j0 + r) + 1))
+        if fine is not None:
+            ki, kj = fine[1], fine[2]
+        else:
+            ki, kj = i0, j0
+    else:
+        ki, kj = ki_c, kj_c
+    best = (None, sl, ki, kj)
     _, sl, ki, kj = best
     inside = np.zeros(w, bool)
     inside[cols[ki]:cols[kj - 1] + 1] = True

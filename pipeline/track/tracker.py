@@ -403,8 +403,8 @@ def _over_the_run(hinted: StripState | None, plain: StripState | None, thickness
 
 
 #: the strip at rest found as a dark line and as a step of the support's edge agree within these
-#: (px: each end along the row, the centre's mean row); over the robustness grid they agree within
-#: 0.65 and 0.19 px
+#: (px: each end along the row, the centre's mean row); over the robustness grid's first frames
+#: (3 noise draws, with and without the thickness) they agree within 0.8 and 0.27 px
 SAME_REST_END_PX = 3.0
 SAME_REST_ROW_PX = 0.5
 #: a strip found only as the step of the support's edge is followed where its level (the fraction of
