@@ -667,20 +667,22 @@ def _upper_edges(f: np.ndarray, mid: np.ndarray) -> np.ndarray:
     """Per column, the upper edge (sub-pixel row) of the run above ``mid`` that reaches the image's
     bottom, NaN where the bottom rows are not above it."""
     h, w = f.shape
-    above = f > mid[None, :]
+    bottom = (f[-3:] > mid[None, :]).all(axis=0)
     edge = np.full(w, np.nan)
-    for x in range(w):
-        col = above[:, x]
-        if not col[-3:].all():
-            continue
-        r = h - 1
-        while r > 0 and col[r - 1]:
-            r -= 1
-        if r == 0:
-            continue
-        p0, p1 = float(f[r - 1, x]), float(f[r, x])
-        edge[x] = r - (p1 - mid[x]) / (p1 - p0) if p1 != p0 else r - 0.5
+    for x in np.flatnonzero(bottom):
+        edge[x] = _edge_above(f, x, h - 1, float(mid[x]))
     return edge
+
+
+def _edge_above(f: np.ndarray, x: int, r: int, m: float) -> float:
+    """Sub-pixel row where column ``x`` of ``f``, climbing from row ``r`` while above ``m``, falls to
+    it (NaN where it reaches the top)."""
+    while r > 0 and f[r - 1, x] > m:
+        r -= 1
+    if r == 0:
+        return np.nan
+    p0, p1 = float(f[r - 1, x]), float(f[r, x])
+    return r - (p1 - m) / (p1 - p0) if p1 != p0 else r - 0.5
 
 
 def _best_split(y: np.ndarray, stride: int, min_in: float, min_out: float,
@@ -726,14 +728,10 @@ def _refined_edges(f: np.ndarray, edge: np.ndarray, mid: np.ndarray) -> np.ndarr
     out = edge.copy()
     for x in np.flatnonzero(np.isfinite(edge)):
         r = min(h - 1, int(np.floor(edge[x] + 1.5)))
-        if f[r, x] <= mid[x]:
-            continue
-        while r > 0 and f[r - 1, x] > mid[x]:
-            r -= 1
-        if r == 0:
-            continue
-        p0, p1 = float(f[r - 1, x]), float(f[r, x])
-        out[x] = r - (p1 - mid[x]) / (p1 - p0) if p1 != p0 else r - 0.5
+        if f[r, x] > mid[x]:
+            v = _edge_above(f, x, r, float(mid[x]))
+            if np.isfinite(v):
+                out[x] = v
     return out
 
 
