@@ -395,3 +395,21 @@ def test_drop_radius_under_a_large_soft_refraction_spot(optics):
         c = fit_drop(f, (x + 1.0, y - 1.0, 0.95 * r_true))
         errs.append(c.r / r_true - 1.0)
     assert np.max(np.abs(errs)) < 0.002
+
+
+def test_a_drop_seen_as_a_bright_rim_is_found():
+    """Front light on a clear drop before a black background: a bright rim around a body as dark as the
+    background.  The ring fills a fifth of its bounding box and had been passed over as not compact
+    (no drop found, or a highlight taken for it); its enclosed body is filled now."""
+    h, w = 200, 300
+    yy, xx = np.mgrid[0:h, 0:w].astype(float)
+    d = np.hypot(xx - 140.3, yy - 90.7)
+    f = np.where((d <= 30.0) & (d >= 28.5), 0.7, 0.0) + np.where(d < 28.5, 0.05, 0.0)
+    f = (f + np.random.default_rng(0).normal(0, 0.02, f.shape)).astype(np.float32)
+    allowed = np.ones((h, w), bool)
+    g = rough_drop(f, allowed)
+    assert g is not None
+    x, y, r = g
+    assert abs(x - 140.3) < 1.0 and abs(y - 90.7) < 1.0 and abs(r / 30.0 - 1) < 0.1
+    c = fit_drop(f, g)
+    assert c is not None and abs(c.r / 30.0 - 1) < 0.02 and np.hypot(c.x - 140.3, c.y - 90.7) < 0.3

@@ -208,6 +208,15 @@ def _robust_circle(x, y, outlier_sigma, rounds):
 ROUGH_SMOOTH_PX = 2.0
 
 
+def fill_holes(mask: np.ndarray) -> np.ndarray:
+    """A binary mask (uint8 0/1) with the regions it encloses (not reaching the border) set."""
+    h, w = mask.shape
+    pad = np.ones((h + 2, w + 2), np.uint8)
+    pad[1:-1, 1:-1] = 1 - mask
+    cv2.floodFill(pad, np.zeros((h + 4, w + 4), np.uint8), (0, 0), 2)
+    return (mask | (pad[1:-1, 1:-1] == 1)).astype(np.uint8)
+
+
 def rough_drop(feature: np.ndarray, allowed: np.ndarray, min_radius_px: float = 4.0,
                level: float = 0.5) -> tuple[float, float, float] | None:
     """Rough drop position: the largest compact blob of the feature map.
@@ -242,6 +251,10 @@ def rough_drop(feature: np.ndarray, allowed: np.ndarray, min_radius_px: float = 
     if thr - bg < max(0.04, 5 * spread):
         return None
     mask = ((feature > thr) & allowed).astype(np.uint8)
+    # holes filled: a backlit drop's refraction spot, and a front-lit drop seen as a bright rim
+    # around a body as dark as the background (a ring fills a fifth of its box: it had been
+    # passed over, and no drop followed)
+    mask = fill_holes(mask)
     n, labels, stats, cent = cv2.connectedComponentsWithStats(mask, connectivity=8)
     best = None
     for i in range(1, n):
