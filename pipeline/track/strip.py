@@ -804,8 +804,6 @@ def shelf_rest(feature: np.ndarray, thickness_hint: float | None = None,
             ki, kj = i0, j0
     else:
         ki, kj = ki_c, kj_c
-    best = (None, sl, ki, kj)
-    _, sl, ki, kj = best
     inside = np.zeros(w, bool)
     inside[cols[ki]:cols[kj - 1] + 1] = True
     cols = np.flatnonzero(valid)
@@ -814,7 +812,6 @@ def shelf_rest(feature: np.ndarray, thickness_hint: float | None = None,
     # the edges again, each at the half-way of its own level (the strip's, 1.5 px under its top; the
     # support's, 3 px under its surface): at the support's half-way a darker strip's blurred top
     # edge is crossed early (4 px strip, 0.6 px blur: 0.23 px thick, 0.11 px high)
-
     lv = np.full(w, 0.5 * dark)
     for group, depth in ((in_c, 1.5), (out_c, 3.0)):
         yy = np.clip(edge[group] + depth, 0, h - 1)
