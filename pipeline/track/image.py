@@ -453,17 +453,15 @@ def ray_directions(n_rays: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return out
 
 
-
-
 #: a frame departs from the last one kept where more than this fraction of its pixels lies outside
 #: the range that frame shows around them (see :func:`departure`); in the robustness grid's
 #: recordings (fast closing arms, wrapping strips, small drops) at most 0.024 % of a frame departs
 #: from the frame before, in the demo's 0.29 % (a drop falling 9 px a frame)
 CORRUPT_FRACTION = 0.01
 #: ... the neighbourhood, px: what moves by up to this between frames stays inside the range
-TRANSIENT_REACH_PX = 16
+DEPARTURE_REACH_PX = 16
 #: ... the sampling step, px
-TRANSIENT_STEP = 4
+DEPARTURE_STEP = 4
 
 
 @dataclass(frozen=True)
@@ -474,7 +472,8 @@ class LocalRange:
     step: int
 
     @classmethod
-    def of(cls, feature: np.ndarray, reach: float = TRANSIENT_REACH_PX, step: int = TRANSIENT_STEP) -> "LocalRange":
+    def of(cls, feature: np.ndarray, reach: float = DEPARTURE_REACH_PX,
+           step: int = DEPARTURE_STEP) -> "LocalRange":
         f = np.ascontiguousarray(feature[::step, ::step])
         k = 2 * max(1, int(round(reach / step))) + 1
         kernel = np.ones((k, k), np.uint8)

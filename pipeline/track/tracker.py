@@ -261,8 +261,8 @@ def _first_unreadable(rec, start: int, n: int) -> tuple[int, PipelineError] | No
 REST_THICKNESS_RANGE = (0.5, 2.0)
 
 
-#: a pixel departs from its neighbouring frames (see :func:`_feature_frames`) by more than this
-#: fraction of the strip's level, and by more than this many times the feature map's noise
+#: a pixel departs from the last frame kept (see :func:`_feature_frames`) by more than this fraction
+#: of the strip's level, and by more than this many times the feature map's noise
 CORRUPT_CONTRAST = 0.5
 CORRUPT_NOISE = 6.0
 #: the longest run of corrupt frames looked for
