@@ -71,6 +71,7 @@ def test_corrupt_frame_is_skipped_and_the_rest_meets_every_target(recording, kin
     assert len(warn) == 1 and f"frame {BAD}" in warn[0], res.summary["warnings"]
     assert BAD not in set(res.centerline.frame)
     assert set(res.centerline.frame) == set(range(len(frames))) - {BAD}
+    assert res.summary["corrupt_frames"] == [BAD]
     e = _errors_without(sc, op, res, [BAD])
     for key, limit in TARGETS.items():
         assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
@@ -124,7 +125,8 @@ def test_fast_arms_and_drops_are_not_taken_for_corruption(condition, preset):
     sc, op = grid_point(condition, preset)
     frames = list(render_frames(sc, op, seed=3))
     res = _track(frames, sc, op)
-    assert not [w for w in res.summary["warnings"] if "corrupt" in w]
+    assert not [w for w in res.summary["warnings"] if "corrupt" in w] and res.summary["corrupt_frames"] == []
+    assert res.summary["strip_rest_found_as"] == "dark line"
     assert set(res.centerline.frame) == set(range(len(frames)))
 
 

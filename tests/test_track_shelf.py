@@ -86,6 +86,7 @@ def test_strip_no_darker_than_its_support_meets_every_target(strip, support, pre
     op = dataclasses.replace(op, strip_level=strip, support_level=support)
     res, e = _track(sc, op, thickness)
     assert any("step of the support's upper edge" in w for w in res.summary["warnings"])
+    assert res.summary["strip_rest_found_as"] == "support step"
     for key, limit in TARGETS.items():
         assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
     assert e["contact_missing"] == 0 and e["final_state_ok"]

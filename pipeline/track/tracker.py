@@ -632,6 +632,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
     # its columns: a second look, which finds a strip no darker than its support (no dark line of
     # its own) and overrules a line that disagrees with it
     shelf = shelf_rest(F0, hint)
+    found_as = "dark line"
     pale = None
     if shelf is not None and shelf.level < SHELF_MIN_LEVEL:
         pale, shelf = shelf, None   # too pale to be followed where the drop lands on it
@@ -643,6 +644,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
                         f"support's upper edge over columns {shelf.nodes[0, 0]:.0f}-{shelf.nodes[-1, 0]:.0f}"
                         + ("" if hint is not None else " (give strip_thickness_mm to check it)"))
         rest = shelf
+        found_as = "support step"
     if rest is None and pale is not None:
         raise MeasurementError(f"no strip found in frame {first} that can be followed: the only trace of one "
                                f"is a {pale.thickness:.1f} px step of the support's upper edge over columns "
@@ -1009,6 +1011,10 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
         # the tone curve undone before measuring (None: the recording taken as linear)
         "intensity_gamma": None if intensity_gamma in (None, 1.0) else float(intensity_gamma),
         "stuck_pixels": len(stuck),
+        # how the strip at rest was found: its own dark line, or the step of the support's edge
+        "strip_rest_found_as": found_as,
+        # frames skipped as corrupt (a decoding or transfer error), in order
+        "corrupt_frames": sorted(int(k) for k, _ in corrupt),
     }
     return TrackResult(summary=summary, frames=frames_df, centerline=centerline_df)
 
