@@ -11,9 +11,8 @@ import numpy as np
 import pytest
 
 import pipeline.track.image as image
-from pipeline.bench.track import TARGETS, _errors, grid_point
-from pipeline.synth import render_frames, truth_centerline, truth_frames, truth_summary
-from pipeline.track import track_frames
+from pipeline.bench.track import TARGETS, grid_point, track_synthetic
+from pipeline.synth import render_frames
 from pipeline.track.image import LocalRange, departure
 from pipeline.track.tracker import CORRUPT_RUN_MAX, _feature_frames
 
@@ -35,26 +34,6 @@ def _garble(frame: np.ndarray, kind: str, rng: np.random.Generator) -> np.ndarra
     return f
 
 
-def _track(frames, sc, op):
-    return track_frames(frames, fps=sc.fps, strip_length_mm=sc.strip_length_mm, mm_per_px=sc.mm_per_px,
-                        gravity_m_s2=sc.gravity_m_s2, strip_thickness_mm=sc.strip_thickness_mm,
-                        full_scale=op.full_scale)
-
-
-def _errors_without(sc, op, res, frames_left_out):
-    """The bench's errors over the frames that were tracked (the skipped ones left out of the truth)."""
-    tf, tc = truth_frames(sc), truth_centerline(sc)
-    truth = truth_summary(sc, tf, op)
-    tf = tf[~tf.frame.isin(frames_left_out)]
-    tc = tc[~tc.frame.isin(frames_left_out)]
-
-    class Kept:
-        summary = res.summary
-        centerline = res.centerline
-        frames = res.frames[~res.frames.frame.isin(frames_left_out)]
-    return _errors(sc, op, Kept, tf, tc, truth)
-
-
 @pytest.fixture(scope="module")
 def recording():
     sc, op = grid_point("backlit", "fold-open")
@@ -66,13 +45,12 @@ def test_corrupt_frame_is_skipped_and_the_rest_meets_every_target(recording, kin
     sc, op, frames = recording
     frames = list(frames)
     frames[BAD] = _garble(frames[BAD], kind, np.random.default_rng(1))
-    res = _track(frames, sc, op)
+    res, e = track_synthetic(sc, op, frames, skip=[BAD])
     warn = [w for w in res.summary["warnings"] if "corrupt" in w]
     assert len(warn) == 1 and f"frame {BAD}" in warn[0], res.summary["warnings"]
     assert BAD not in set(res.centerline.frame)
     assert set(res.centerline.frame) == set(range(len(frames))) - {BAD}
     assert res.summary["corrupt_frames"] == [BAD]
-    e = _errors_without(sc, op, res, [BAD])
     for key, limit in TARGETS.items():
         assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
     assert e["contact_missing"] == 0 and e["final_state_ok"]
@@ -84,11 +62,10 @@ def test_corrupt_first_frame_is_skipped(recording, kind):
     sc, op, frames = recording
     frames = list(frames)
     frames[0] = _garble(frames[0], kind, np.random.default_rng(3))
-    res = _track(frames, sc, op)
+    res, e = track_synthetic(sc, op, frames, skip=[0])
     warn = [w for w in res.summary["warnings"] if "corrupt" in w]
     assert len(warn) == 1 and "frame 0," in warn[0], res.summary["warnings"]
     assert set(res.centerline.frame) == set(range(1, len(frames)))
-    e = _errors_without(sc, op, res, [0])
     for key, limit in TARGETS.items():
         assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
 
@@ -99,8 +76,7 @@ def test_without_the_check_the_strip_is_lost_after_a_corrupt_frame(recording, mo
     frames = list(frames)
     frames[BAD] = _garble(frames[BAD], "band", np.random.default_rng(1))
     monkeypatch.setattr("pipeline.track.tracker.CORRUPT_FRACTION", 1.0)
-    res = _track(frames, sc, op)
-    e = _errors_without(sc, op, res, [BAD])
+    _, e = track_synthetic(sc, op, frames, skip=[BAD])
     assert e["centerline_worst_rms_px"] > 5.0
 
 
@@ -110,10 +86,9 @@ def test_two_corrupt_frames_in_a_row(recording):
     rng = np.random.default_rng(2)
     for k in (BAD, BAD + 1):
         frames[k] = _garble(frames[k], "noise", rng)
-    res = _track(frames, sc, op)
+    res, e = track_synthetic(sc, op, frames, skip=[BAD, BAD + 1])
     warn = [w for w in res.summary["warnings"] if "corrupt" in w]
     assert len(warn) == 1 and warn[0].startswith("2 corrupt frame(s)"), warn
-    e = _errors_without(sc, op, res, [BAD, BAD + 1])
     assert e["centerline_worst_rms_px"] < TARGETS["centerline_worst_rms_px"]
     assert e["contact_rms_px"] < TARGETS["contact_rms_px"]
 
@@ -124,7 +99,7 @@ def test_fast_arms_and_drops_are_not_taken_for_corruption(condition, preset):
     """Closing arms sweep by 12 px a frame, a wrapping strip and a small drop change fast: every frame kept."""
     sc, op = grid_point(condition, preset)
     frames = list(render_frames(sc, op, seed=3))
-    res = _track(frames, sc, op)
+    res, _ = track_synthetic(sc, op, frames)
     assert not [w for w in res.summary["warnings"] if "corrupt" in w] and res.summary["corrupt_frames"] == []
     assert res.summary["strip_rest_found_as"] == "dark line"
     assert set(res.centerline.frame) == set(range(len(frames)))

@@ -214,18 +214,12 @@ def test_thick_strip_at_rest(condition):
     the whole strip 0.92, 0.74 and 0.57 px high in every frame."""
     import dataclasses
 
-    from pipeline.bench.track import _errors
-    from pipeline.synth import render_frames, truth_centerline, truth_frames, truth_summary
-    from pipeline.track import track_frames
+    from pipeline.bench.track import track_synthetic
+    from pipeline.synth import render_frames
 
     sc, op = grid_point(condition, "flat")
     sc = dataclasses.replace(sc, strip_thickness_mm=10 * sc.mm_per_px)
-    frames = list(render_frames(sc, op, seed=3))
-    res = track_frames(frames, fps=sc.fps, strip_length_mm=sc.strip_length_mm, mm_per_px=sc.mm_per_px,
-                       gravity_m_s2=sc.gravity_m_s2, strip_thickness_mm=sc.strip_thickness_mm,
-                       full_scale=op.full_scale)
-    tf = truth_frames(sc)
-    e = _errors(sc, op, res, tf, truth_centerline(sc), truth_summary(sc, tf, op))
+    res, e = track_synthetic(sc, op, list(render_frames(sc, op, seed=3)))
     assert e["centerline_worst_rms_px"] < 0.25
     assert abs(res.summary["strip_thickness_px"] - 10.0) < 0.3
 

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 from scipy.ndimage import gaussian_filter
 
-from pipeline.bench.track import TARGETS, _errors, grid_point
+from pipeline.bench.track import TARGETS, grid_point, track_synthetic
 from pipeline.errors import MeasurementError
-from pipeline.synth import render_frames, truth_centerline, truth_frames, truth_summary
+from pipeline.synth import render_frames
 from pipeline.track import track_frames
 from pipeline.track.strip import shelf_rest
 
@@ -62,15 +62,6 @@ def test_shelf_needs_a_support_beside_the_strip_and_a_step():
     assert shelf_rest(f) is None
 
 
-def _track(sc, op, thickness=True):
-    frames = list(render_frames(sc, op, seed=3))
-    res = track_frames(frames, fps=sc.fps, strip_length_mm=sc.strip_length_mm, mm_per_px=sc.mm_per_px,
-                       gravity_m_s2=sc.gravity_m_s2,
-                       strip_thickness_mm=sc.strip_thickness_mm if thickness else None, full_scale=op.full_scale)
-    tf = truth_frames(sc)
-    return res, _errors(sc, op, res, tf, truth_centerline(sc), truth_summary(sc, tf, op))
-
-
 @pytest.mark.parametrize("strip, support, preset, thickness", [
     (0.05, 0.05, "flat", False),            # as dark as the support (both opaque)
     (0.05, 0.05, "fold-open", True),
@@ -84,7 +75,8 @@ def _track(sc, op, thickness=True):
 def test_strip_no_darker_than_its_support_meets_every_target(strip, support, preset, thickness):
     sc, op = grid_point("backlit", preset)
     op = dataclasses.replace(op, strip_level=strip, support_level=support)
-    res, e = _track(sc, op, thickness)
+    sc = dataclasses.replace(sc, thickness_given=thickness)
+    res, e = track_synthetic(sc, op, list(render_frames(sc, op, seed=3)))
     assert any("step of the support's upper edge" in w for w in res.summary["warnings"])
     assert res.summary["strip_rest_found_as"] == "support step"
     for key, limit in TARGETS.items():

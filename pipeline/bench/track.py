@@ -12,6 +12,7 @@ the decode-only rate of the same AVI beside it.  Writes
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import tempfile
 import time
@@ -97,23 +98,34 @@ def grid_point(condition: str, preset: str, seed: int = 3):
 
 def track_grid_point(condition: str, preset: str, seed: int = 3) -> dict:
     """Render, track and compare one grid point; the errors (``TARGETS`` keys and more)."""
-    from pipeline.synth import render_frames, truth_centerline, truth_frames, truth_summary
-    from pipeline.track import track_frames
+    from pipeline.synth import render_frames
     sc, op = grid_point(condition, preset, seed)
-    frames = list(render_frames(sc, op, seed=seed))
-    tf, tc = truth_frames(sc), truth_centerline(sc)
-    truth = truth_summary(sc, tf, op)
     try:
-        res = track_frames(frames, fps=sc.fps, strip_length_mm=sc.strip_length_mm,
-                           mm_per_px=sc.mm_per_px if sc.scale_given else None, gravity_m_s2=sc.gravity_m_s2,
-                           strip_thickness_mm=sc.strip_thickness_mm if sc.thickness_given else None,
-                           full_scale=op.full_scale)
+        _, e = track_synthetic(sc, op, list(render_frames(sc, op, seed=seed)))
     except Exception as exc:  # a refusal is a failed point, reported as such
         return {"condition": condition, "preset": preset, "error": f"{type(exc).__name__}: {exc}"}
-    e = _errors(sc, op, res, tf, tc, truth)
     e["ok"] = bool(all(abs(e[k]) < v for k, v in TARGETS.items()) and e["final_state_ok"]
                    and e["contact_missing"] == 0)
     return {"condition": condition, "preset": preset, **e}
+
+
+def track_synthetic(sc, op, frames, skip=()) -> tuple:
+    """Track a synthetic recording's frames as the grid does (the scale and the thickness given
+    where the scenario says so) and compare with its truth: ``(TrackResult, errors)``.  Frames in
+    ``skip`` (ones the tracker is meant to leave out) are left out of the comparison."""
+    from pipeline.synth import truth_centerline, truth_frames, truth_summary
+    from pipeline.track import track_frames
+    tf, tc = truth_frames(sc), truth_centerline(sc)
+    truth = truth_summary(sc, tf, op)
+    res = track_frames(frames, fps=sc.fps, strip_length_mm=sc.strip_length_mm,
+                       mm_per_px=sc.mm_per_px if sc.scale_given else None, gravity_m_s2=sc.gravity_m_s2,
+                       strip_thickness_mm=sc.strip_thickness_mm if sc.thickness_given else None,
+                       full_scale=op.full_scale)
+    kept = res
+    if len(skip):
+        tf, tc = tf[~tf.frame.isin(skip)], tc[~tc.frame.isin(skip)]
+        kept = dataclasses.replace(res, frames=res.frames[~res.frames.frame.isin(skip)])
+    return res, _errors(sc, op, kept, tf, tc, truth)
 
 
 def _errors(sc, op, res, tf, tc, truth) -> dict:

@@ -160,7 +160,7 @@ class StuckPixels:
         h, w = f.shape
         pad = np.pad(f, 1, mode="edge")
         nb = np.stack([pad[1 + dy:1 + dy + h, 1 + dx:1 + dx + w] for dy, dx in self._OFFSETS])
-        sigma = 1.4826 * float(np.median(np.abs(np.diff(f[::2, ::2], axis=1)))) / np.sqrt(2.0)
+        sigma = pixel_noise(f)
         thr = max(STUCK_SIGMAS * sigma, STUCK_MIN_FRACTION * float(full_scale))
         hi, lo = nb.max(axis=0), nb.min(axis=0)
         # (and by more than STUCK_SPREAD x its neighbours' own spread: a sharp image's texture has
@@ -452,6 +452,12 @@ def ray_directions(n_rays: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         a.flags.writeable = False
     return out
 
+
+
+def pixel_noise(img: np.ndarray) -> float:
+    """Robust per-pixel noise sigma of an image: the MAD of neighbouring pixels' differences along
+    the rows (every 2nd row and column, so that a blur does not correlate them), over sqrt(2)."""
+    return 1.4826 * float(np.median(np.abs(np.diff(img[::2, ::2], axis=1)))) / float(np.sqrt(2.0))
 
 #: a frame departs from the last one kept where more than this fraction of its pixels lies outside
 #: the range that frame shows around them (see :func:`departure`); in the robustness grid's

@@ -966,7 +966,11 @@ def resting_thickness(feature: np.ndarray, rest: StripState) -> float | None:
     return _depth_under_top(feature, rest, off)
 
 
-def mirrored_thickness(feature: np.ndarray, rest: StripState) -> float | None:
+#: "not measured yet" for the support's surface passed to mirrored_thickness / strip_over_mirror
+_SURFACE_UNSET = object()
+
+
+def mirrored_thickness(feature: np.ndarray, rest: StripState, off=_SURFACE_UNSET) -> float | None:
     """The strip's thickness (px) where the band found at rest is the strip over its mirror image.
 
     A strip lies on its support: its lower face is the support's surface.  Where
@@ -978,9 +982,11 @@ def mirrored_thickness(feature: np.ndarray, rest: StripState) -> float | None:
     band's edges are searched about its darkest row, which may lie in the
     reflection), the median over the strip's columns, and the band's foot must lie
     as far below the surface (within 35 %: the reflection is as thick as the
-    strip).  None otherwise.
+    strip).  None otherwise.  ``off``: :func:`support_surface_beside` of the same band, where
+    already measured.
     """
-    off = support_surface_beside(feature, rest)
+    if off is _SURFACE_UNSET:
+        off = support_surface_beside(feature, rest)
     t = float(rest.thickness)
     if off is None or not (-0.5 * t < off < 0.25 * t):
         return None
@@ -993,7 +999,8 @@ def mirrored_thickness(feature: np.ndarray, rest: StripState) -> float | None:
     return thick
 
 
-def strip_over_mirror(feature: np.ndarray, rest: StripState, thickness: float) -> StripState | None:
+def strip_over_mirror(feature: np.ndarray, rest: StripState, thickness: float,
+                      off=_SURFACE_UNSET) -> StripState | None:
     """The strip at rest on a shiny support, from the band it makes with its mirror image.
 
     Its lower face is the support's surface (:func:`support_surface_beside`), its
@@ -1002,9 +1009,11 @@ def strip_over_mirror(feature: np.ndarray, rest: StripState, thickness: float) -
     that centre.  For a band the edge search at the strip's centre cannot take
     apart (a dark reflection over a support almost as dark: the level beyond the
     strip's lower face lies between the strip's and the support's, and no column
-    passes as a line there).  None without a support seen beside the strip.
+    passes as a line there).  None without a support seen beside the strip.  ``off``: as in
+    :func:`mirrored_thickness`.
     """
-    off = support_surface_beside(feature, rest)
+    if off is _SURFACE_UNSET:
+        off = support_surface_beside(feature, rest)
     if off is None:
         return None
     nodes = rest.nodes.copy()

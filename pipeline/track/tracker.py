@@ -24,12 +24,12 @@ from pipeline.track.contact import (PREDICTION_SIGMA_PX, ContactHold, contact_ve
                                     fuse_with_prediction, jump_limits, measure_contacts, project)
 from pipeline.track.drop import Circle, fit_drop, rough_drop
 from pipeline.track.image import (CORRUPT_FRACTION, Linearizer, LocalRange, StuckPixels, departure, frame_quality,
-                                  make_normalizer, overlay_bands, sample)
+                                  make_normalizer, overlay_bands, pixel_noise, sample)
 from pipeline.track.settings import TrackSettings
 from pipeline.track.strip import (MENISCUS_PX, REACQUIRE_WINDOWS, LOST_END_NODES, StripState, arc_length,
                                   even_spacing, lost_end_nodes, measure_rest, mirrored_thickness, reacquire_end,
                                   resample, resting_thickness, rows_across, shelf_rest, strip_over_mirror,
-                                  update_strip)
+                                  support_surface_beside, update_strip)
 from pipeline.track.trajectory import fit_ballistic, impact_instant
 
 FRAME_COLUMNS = ["frame", "time_s", "phase", "drop_x_mm", "drop_z_mm", "drop_radius_mm", "contact_left_mm",
@@ -296,13 +296,13 @@ def _first_sound(frames, first: int, f0: np.ndarray, n: int, full_scale: float, 
         nxt = []
         for i, img in enumerate(frames.iter_frames(first + 1, n), start=first + 1):
             if frame_quality(img, full_scale)[0]:
-                nxt.append((i, rescaled(img)))
+                nxt.append((i, img, rescaled(img)))
                 if len(nxt) == 2:
                     break
         if len(nxt) < 2:
             break
-        (i1, r1), (_, r2) = nxt
-        noise = float(1.4826 * np.median(np.abs(np.diff(r1[::2, ::2], axis=1))) / np.sqrt(2.0))
+        (i1, img1, r1), (_, _, r2) = nxt
+        noise = pixel_noise(r1)
         thr = max(0.25, CORRUPT_NOISE * noise)
         ref = LocalRange.of(r1)
         d0 = departure(ref, rescaled(f0), thr)
@@ -310,8 +310,7 @@ def _first_sound(frames, first: int, f0: np.ndarray, n: int, full_scale: float, 
             break
         usable[first] = False
         corrupt.append((first, d0))
-        first = i1
-        f0 = next(iter(frames.iter_frames(i1, i1 + 1)))
+        first, f0 = i1, img1
         usable[first], saturated[first] = frame_quality(f0, full_scale)
     return first, f0
 
@@ -419,6 +418,103 @@ def _same_rest(a: StripState, b: StripState) -> bool:
     return bool(abs(a.nodes[0, 0] - b.nodes[0, 0]) <= SAME_REST_END_PX
                 and abs(a.nodes[-1, 0] - b.nodes[-1, 0]) <= SAME_REST_END_PX
                 and abs(float(np.mean(a.nodes[:, 1])) - float(np.mean(b.nodes[:, 1]))) <= SAME_REST_ROW_PX)
+
+
+def _strip_at_rest(F0: np.ndarray, hint: float | None, first: int, source: str, warnings: list
+                   ) -> tuple[StripState, str]:
+    """The strip at rest in the first frame's feature map, and how it was found.
+
+    The dark line of :func:`pipeline.track.strip.measure_rest`, sought again
+    with the known thickness ``hint`` (a shiny support's double band, a
+    defocused strip), or without it over a mirror or a support seen beside
+    the strip; then checked against the step of the support's upper edge
+    (:func:`pipeline.track.strip.shelf_rest`), which overrules it where they
+    disagree and finds a strip no darker than its support.  Warnings go to
+    ``warnings``; returns ``(rest, "dark line" | "support step")``.
+
+    Raises
+    ------
+    MeasurementError
+        No strip (naming frame ``first``), the only line no strip of the
+        known thickness, or a strip too pale against its support to follow.
+    """
+    rest = measure_rest(F0)
+    # the tilt found there is not searched for again when the rest line is sought with a thickness;
+    # the support's surface beside that band, where a mirror check needs it, is measured once
+    tilt = None if rest is None else float(np.polyfit(rest.nodes[:, 0], rest.nodes[:, 1], 1)[0])
+    measured_surface: list = []
+
+    def surface():
+        if not measured_surface:
+            measured_surface.append(support_surface_beside(F0, rest))
+        return measured_surface[0]
+
+    if hint is not None:
+        # the known thickness tells a strip on a shiny support from the double band
+        # it makes with its reflection, and a defocused strip from its blur
+        with_hint = measure_rest(F0, thickness_hint=hint, slope=tilt)
+        if with_hint is None and rest is not None and not (REST_THICKNESS_RANGE[0] * hint <= rest.thickness
+                                                            <= REST_THICKNESS_RANGE[1] * hint):
+            # the only line found is no strip of the known thickness (the support's edge under a
+            # strip blurred into it, a shadow): refused, rather than tracked as the strip
+            raise MeasurementError(f"no strip found in frame {first}: the only long horizontal line is "
+                                   f"{rest.thickness:.1f} px thick, where strip_thickness_mm gives {hint:.1f} px "
+                                   f"(a strip blurred into its support?)", source)
+        if with_hint is None and rest is not None and mirrored_thickness(F0, rest, surface()) is not None:
+            # a dark mirror image over a support almost as dark: the search at the strip's centre
+            # takes no column for a line; the strip is the known thickness above the surface
+            with_hint = strip_over_mirror(F0, rest, hint, surface())
+        rest = _over_the_run(with_hint, rest, hint) or rest
+    elif rest is not None:
+        # without the thickness: a shiny support's mirror image makes one band with the strip, twice
+        # its thickness; the support's surface beside the strip, inside the band, tells them apart
+        mirrored = mirrored_thickness(F0, rest, surface())
+        with_mirror = None if mirrored is None else (measure_rest(F0, thickness_hint=mirrored, slope=tilt)
+                                                     or strip_over_mirror(F0, rest, mirrored, surface()))
+        if with_mirror is not None:
+            warnings.append(f"the support mirrors the strip (a shiny support): the dark band at rest, "
+                            f"{rest.thickness:.1f} px thick, is the strip over its reflection; the strip "
+                            f"is taken as the {mirrored:.2f} px above the support's surface, which is "
+                            f"measured beside the strip (give strip_thickness_mm to set it)")
+            rest = with_mirror
+        else:
+            # the strip resting on a support seen beside it: the rest line from its upper edge and
+            # the support's surface (a defocus moves the crossing between the strip's level and the
+            # support's, the lower edge: 0.14 px low at a 1.2 px blur); the thickness the edges
+            # show (the blurred width) is kept for the edge search
+            resting = resting_thickness(F0, rest)
+            with_surface = None if resting is None else \
+                _over_the_run(measure_rest(F0, thickness_hint=resting, slope=tilt), rest, resting)
+            if with_surface is not None:
+                with_surface.thickness = rest.thickness
+                rest = with_surface
+    # a strip lying on a support seen beside it is also the step of the support's upper edge over
+    # its columns: a second look, which finds a strip no darker than its support (no dark line of
+    # its own) and overrules a line that disagrees with it
+    shelf = shelf_rest(F0, hint)
+    found_as = "dark line"
+    pale = None
+    if shelf is not None and shelf.level < SHELF_MIN_LEVEL:
+        pale, shelf = shelf, None   # too pale to be followed where the drop lands on it
+    if shelf is not None and (rest is None or not _same_rest(rest, shelf)):
+        what = ("no darker than the support under it" if rest is None else
+                f"not where the dark line found ({rest.nodes[0, 0]:.0f}-{rest.nodes[-1, 0]:.0f}, row "
+                f"{np.mean(rest.nodes[:, 1]):.1f}) lies")
+        warnings.append(f"the strip at rest is {what}: found as the {shelf.thickness:.1f} px step of the "
+                        f"support's upper edge over columns {shelf.nodes[0, 0]:.0f}-{shelf.nodes[-1, 0]:.0f}"
+                        + ("" if hint is not None else " (give strip_thickness_mm to check it)"))
+        rest = shelf
+        found_as = "support step"
+    if rest is None and pale is not None:
+        raise MeasurementError(f"no strip found in frame {first} that can be followed: the only trace of one "
+                               f"is a {pale.thickness:.1f} px step of the support's upper edge over columns "
+                               f"{pale.nodes[0, 0]:.0f}-{pale.nodes[-1, 0]:.0f}, a strip paler than the support "
+                               f"under it (it blocks {100 * pale.level:.0f} % of the light; under "
+                               f"{100 * SHELF_MIN_LEVEL:.0f} % it is lost where the drop lands)", source)
+    if rest is None:
+        raise MeasurementError(f"no strip found in frame {first} (no long horizontal line of contrast, and no "
+                               f"step of the support's upper edge)", source)
+    return rest, found_as
 
 
 def _thickness_hint(strip_thickness_mm: float | None, mm_per_px: float | None) -> float | None:
@@ -585,78 +681,11 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
     norm = make_normalizer(f0, full_scale, feature_px=0.6 * min(f0.shape))
     F0 = norm(f0)
     H, W = F0.shape
-    rest = measure_rest(F0)
-    # the tilt found there is not searched for again when the rest line is sought with a thickness
-    tilt = None if rest is None else float(np.polyfit(rest.nodes[:, 0], rest.nodes[:, 1], 1)[0])
     hint = _thickness_hint(strip_thickness_mm, mm_per_px)
-    if hint is not None:
-        # the known thickness tells a strip on a shiny support from the double band
-        # it makes with its reflection, and a defocused strip from its blur
-        with_hint = measure_rest(F0, thickness_hint=hint, slope=tilt)
-        if with_hint is None and rest is not None and not (REST_THICKNESS_RANGE[0] * hint <= rest.thickness
-                                                            <= REST_THICKNESS_RANGE[1] * hint):
-            # the only line found is no strip of the known thickness (the support's edge under a
-            # strip blurred into it, a shadow): refused, rather than tracked as the strip
-            raise MeasurementError(f"no strip found in frame {first}: the only long horizontal line is "
-                                   f"{rest.thickness:.1f} px thick, where strip_thickness_mm gives {hint:.1f} px "
-                                   f"(a strip blurred into its support?)", source)
-        if with_hint is None and rest is not None and mirrored_thickness(F0, rest) is not None:
-            # a dark mirror image over a support almost as dark: the search at the strip's centre
-            # takes no column for a line; the strip is the known thickness above the surface
-            with_hint = strip_over_mirror(F0, rest, hint)
-        rest = _over_the_run(with_hint, rest, hint) or rest
-    elif rest is not None:
-        # without the thickness: a shiny support's mirror image makes one band with the strip, twice
-        # its thickness; the support's surface beside the strip, inside the band, tells them apart
-        mirrored = mirrored_thickness(F0, rest)
-        with_mirror = None if mirrored is None else (measure_rest(F0, thickness_hint=mirrored, slope=tilt)
-                                                     or strip_over_mirror(F0, rest, mirrored))
-        if with_mirror is not None:
-            warnings.append(f"the support mirrors the strip (a shiny support): the dark band at rest, "
-                            f"{rest.thickness:.1f} px thick, is the strip over its reflection; the strip "
-                            f"is taken as the {mirrored:.2f} px above the support's surface, which is "
-                            f"measured beside the strip (give strip_thickness_mm to set it)")
-            rest = with_mirror
-        else:
-            # the strip resting on a support seen beside it: the rest line from its upper edge and
-            # the support's surface (a defocus moves the crossing between the strip's level and the
-            # support's, the lower edge: 0.14 px low at a 1.2 px blur); the thickness the edges
-            # show (the blurred width) is kept for the edge search
-            resting = resting_thickness(F0, rest)
-            with_surface = None if resting is None else \
-                _over_the_run(measure_rest(F0, thickness_hint=resting, slope=tilt), rest, resting)
-            if with_surface is not None:
-                with_surface.thickness = rest.thickness
-                rest = with_surface
-    # a strip lying on a support seen beside it is also the step of the support's upper edge over
-    # its columns: a second look, which finds a strip no darker than its support (no dark line of
-    # its own) and overrules a line that disagrees with it
-    shelf = shelf_rest(F0, hint)
-    found_as = "dark line"
-    pale = None
-    if shelf is not None and shelf.level < SHELF_MIN_LEVEL:
-        pale, shelf = shelf, None   # too pale to be followed where the drop lands on it
-    if shelf is not None and (rest is None or not _same_rest(rest, shelf)):
-        what = ("no darker than the support under it" if rest is None else
-                f"not where the dark line found ({rest.nodes[0, 0]:.0f}-{rest.nodes[-1, 0]:.0f}, row "
-                f"{np.mean(rest.nodes[:, 1]):.1f}) lies")
-        warnings.append(f"the strip at rest is {what}: found as the {shelf.thickness:.1f} px step of the "
-                        f"support's upper edge over columns {shelf.nodes[0, 0]:.0f}-{shelf.nodes[-1, 0]:.0f}"
-                        + ("" if hint is not None else " (give strip_thickness_mm to check it)"))
-        rest = shelf
-        found_as = "support step"
-    if rest is None and pale is not None:
-        raise MeasurementError(f"no strip found in frame {first} that can be followed: the only trace of one "
-                               f"is a {pale.thickness:.1f} px step of the support's upper edge over columns "
-                               f"{pale.nodes[0, 0]:.0f}-{pale.nodes[-1, 0]:.0f}, a strip paler than the support "
-                               f"under it (it blocks {100 * pale.level:.0f} % of the light; under "
-                               f"{100 * SHELF_MIN_LEVEL:.0f} % it is lost where the drop lands)", source)
-    if rest is None:
-        raise MeasurementError(f"no strip found in frame {first} (no long horizontal line of contrast, and no "
-                               f"step of the support's upper edge)", source)
+    rest, found_as = _strip_at_rest(F0, hint, first, source, warnings)
     half = 0.5 * rest.thickness
     # noise of the feature map, from pixel-to-pixel differences of the first frame
-    noise = float(1.4826 * np.median(np.abs(np.diff(F0[::2, ::2], axis=1))) / np.sqrt(2.0))
+    noise = pixel_noise(F0)
     a_line, b_line = np.polyfit(rest.nodes[:, 0], rest.nodes[:, 1], 1)
 
     def face_row(x: float) -> float:
