@@ -186,6 +186,47 @@ def test_wrap_fold_wraps_the_wet_zone_around_the_drop():
         Scenario.preset("fold-encapsulated", fold_angle_deg=80.0)
 
 
+def _between_the_arms(sc, op, k):
+    """Scene levels half-way between the wrap's dry arms (pairs of nodes at s and L - s) where the
+    gap between them is 3 px wide or more, down to 1 px short of the left contact line."""
+    t = k / sc.fps
+    s1, s2 = sc.contacts_mm(t)
+    s = np.linspace(0.5 * sc.strip_thickness_mm, s1 - sc.mm_per_px, 80)
+    a, b = sc.centerline_mm(t, s), sc.centerline_mm(t, sc.strip_length_mm - s)
+    gap = np.hypot(*(b - a).T) - sc.strip_thickness_mm
+    u, v = _to_px(sc, 0.5 * (a + b))
+    lev = map_coordinates(Renderer(sc, op).levels(k), [v, u], order=1)
+    return lev[gap >= 3 * sc.mm_per_px]
+
+
+def test_a_wrap_whose_liquid_shows_between_its_dry_arms_is_refused(monkeypatch):
+    # a thicker strip narrows the enclosure the wrap's wet zone makes: the liquid's cap, built on the
+    # wet faces' chord, bulges out of the mouth, through the dry arms (painted over it) and shows in
+    # the gap between them, above the contact lines the truth gives
+    op = Optics(noise=0.0, defocus_px=0.0, support="none")
+    kw = dict(n_frames=44, width_px=384, height_px=192, strip_length_mm=6.0, drop_radius_mm=0.7, fold="wrap",
+              spreading_max_mm=4.4, spreading_relax=0.0, impact_frame=8.37, fold_start_s=0.4e-3,
+              fold_duration_s=2.4e-3, strip_thickness_mm=0.2)
+    with pytest.raises(ParameterError, match="inside the dry arms"):
+        Scenario(**kw)
+    import pipeline.synth.scenario as scenario_module
+    monkeypatch.setattr(scenario_module, "WRAP_OVERLAP_PX", 1e9)
+    bad = Scenario(**kw)
+    k = bad.n_frames - 1
+    assert bad.liquid_overlap_mm(k / bad.fps) > 2 * bad.mm_per_px
+    lev = _between_the_arms(bad, op, k)
+    assert lev.size >= 5 and np.all(lev < 0.5 * (op.background_level + op.drop_level))   # liquid
+    monkeypatch.undo()
+    # less liquid: it fits, and the gap between the arms shows the background down to the contact lines
+    good = Scenario(**{**kw, "liquid_area_mm2": 0.9 * math.pi * 0.7 ** 2})
+    assert good.liquid_overlap_mm(k / good.fps) == 0.0
+    lev = _between_the_arms(good, op, k)
+    assert lev.size >= 5 and np.all(lev > 0.95 * op.background_level)
+    # a flat strip's cap never reaches its dry parts
+    flat = Scenario(fold="none")
+    assert flat.liquid_overlap_mm(30 / flat.fps) == 0.0
+
+
 def test_contact_points_lie_on_strip_and_cap():
     sc = Scenario(fold="open")
     t = 60 / sc.fps

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import os
 import tempfile
 import time
@@ -84,6 +85,13 @@ GRID_CONDITIONS = {
 }
 
 
+#: the wrap where the condition's liquid would not fit inside the arms with the preset's wet zone
+#: (Scenario refuses a wrap whose liquid shows between its dry arms): its liquid area (in the view)
+#: lowered until it fits, the drop's radius kept
+GRID_WRAP = {"strip 10 px": dict(liquid_area_mm2=0.90 * math.pi * 0.7 ** 2),
+             "R 60 px, 512 px wide": dict(liquid_area_mm2=0.95 * math.pi * 1.2 ** 2)}
+
+
 def grid_point(condition: str, preset: str, seed: int = 3):
     """(Scenario, Optics) of one robustness-grid point (noise 2 %, 0.02 mm/px)."""
     from pipeline.synth import Optics, Scenario
@@ -91,6 +99,8 @@ def grid_point(condition: str, preset: str, seed: int = 3):
     pre = dict(GRID_PRESETS[preset])
     if preset == "fold-encapsulated" and "spreading_max_mm" in sc_kw:
         pre["spreading_max_mm"] = 2.45 * sc_kw["spreading_max_mm"]
+    if preset == "fold-encapsulated":
+        pre.update(GRID_WRAP.get(condition, {}))
     sc = Scenario(**{**GRID_BASE, **pre, **{k: v for k, v in sc_kw.items() if k != "spreading_max_mm"
                                              or preset != "fold-encapsulated"}})
     return sc, Optics(**{"noise": 0.02, **op_kw})

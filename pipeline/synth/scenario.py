@@ -17,6 +17,7 @@ from typing import Callable
 
 import numpy as np
 from scipy.interpolate import CubicSpline
+from scipy.spatial import cKDTree
 
 from pipeline.errors import ParameterError
 from pipeline.geometry import ENCAPSULATION_THRESHOLD, classify, encapsulation_of, wet_polyline
@@ -28,6 +29,8 @@ FOLDS = ("none", "open", "closing", "wrap", "given")
 WRAP_ANGLE_DEG = 162.0
 #: radius of the dry arms' outward bend in the "wrap" fold, as a fraction of the wet zone's radius
 WRAP_ARM_BEND = 0.25
+#: the "wrap" fold's liquid may reach this far (px) into its dry arms in the view (the cap's polyline)
+WRAP_OVERLAP_PX = 0.5
 #: a caller's final state may contradict the shared rule by this much (encapsulation) with a warning only
 STATE_TOLERANCE = 0.05
 
@@ -484,8 +487,26 @@ class Scenario:
         cap = self.liquid(t, ds_mm=0.25 * self.mm_per_px)
         return encapsulation_of(wet, cap.centroid(max_step=0.01 * self.mm_per_px))
 
+    def liquid_overlap_mm(self, t: float) -> float:
+        """How deep the liquid's free surface (the cap) passes into the strip's dry part at time t, mm
+        (0 where it stays clear of it, and before impact).
+
+        In the view the strip is painted over the liquid, so a cap passing through a dry arm shows as
+        liquid beyond the contact lines where the arm leaves a gap (between a wrap's arms).
+        """
+        cap = self.liquid(t, ds_mm=0.25 * self.mm_per_px)
+        if cap is None:
+            return 0.0
+        s1, s2 = self.contacts_mm(t)
+        s = np.linspace(0.0, self.strip_length_mm, max(self.n_truth_nodes, 4 * int(self.strip_length_mm
+                                                                                   / self.mm_per_px)))
+        dist, j = cKDTree(self.centerline_mm(t, s)).query(cap.arc(max_step=0.25 * self.mm_per_px))
+        dry = (s[j] < s1) | (s[j] > s2)
+        return float(max(0.0, (0.5 * self.strip_thickness_mm - dist[dry]).max())) if dry.any() else 0.0
+
     def _check_wrap(self, src: str) -> None:
-        """The "wrap" fold must end encapsulated by the shared rule, its arms clear of each other."""
+        """The "wrap" fold must end encapsulated by the shared rule, its arms clear of each other and of
+        the liquid."""
         th = self.final_fold_angle
         if not (math.pi / 2 < th < math.pi):
             raise ParameterError(f"fold 'wrap' needs fold_angle_deg in (90, 180), got {math.degrees(th):.1f}: "
@@ -507,6 +528,15 @@ class Scenario:
                                  f"{self.area_mm2:.3g} mm^2 of liquid; raise spreading_max_mm (about "
                                  f"{2 * math.pi * 0.95 * math.sqrt(self.area_mm2 / math.pi):.2f} mm or more)",
                                  source=src)
+        over = self.liquid_overlap_mm(t_end)
+        if over > WRAP_OVERLAP_PX * self.mm_per_px:
+            # the image would show liquid between the dry arms, above the prescribed contact lines:
+            # the truth's contact lines would disagree with its own image
+            raise ParameterError(f"fold 'wrap' ends with the liquid's free surface {over / self.mm_per_px:.1f} px "
+                                 f"inside the dry arms (between them, above the contact lines): a wet zone of "
+                                 f"{s2 - s1:.2f} mm with a {self.strip_thickness_mm:g} mm strip does not hold "
+                                 f"{self.area_mm2:.3g} mm^2 of liquid; raise spreading_max_mm or lower "
+                                 "liquid_area_mm2", source=src)
 
     @cached_property
     def final_fold_angle(self) -> float:
