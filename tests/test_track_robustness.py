@@ -132,6 +132,24 @@ def test_closing_arm_left_on_the_background_is_found_again():
     assert abs(r["R_err_pct"]) < TARGETS["R_err_pct"] and abs(r["U_err_pct"]) < TARGETS["U_err_pct"]
 
 
+@pytest.mark.parametrize("condition, seed, before", [("frontlit + noise 4 %", 3, 12.7),
+                                                     ("frontlit + noise 4 %", 5, 15.7),
+                                                     ("frontlit + vignetting 0.4", 7, 8.0), ("frontlit", 11, 2.9)])
+def test_closing_arm_does_not_loop_at_the_drops_outline(condition, seed, before):
+    """Front-lit, a closing arm meets the drop's grey outline where the drop bulges past it: the
+    outline's edge pulled a few nodes out, frame after frame, until the chain made a loop a few px
+    across (the arm then a loop's length short at its tip: worst frame ``before`` px, length off by
+    2-3 %).  A chain doubling back within 1.5 thicknesses is cut (pipeline.track.strip.doubling_back)
+    and the contact lines are placed on the new chain: worst frame under 1.6 px, contact lines within
+    1 px RMS where the noise is 2 %, the final state right."""
+    r = track_grid_point(condition, "fold-closing", seed=seed)
+    assert "error" not in r, r.get("error")
+    assert r["centerline_worst_rms_px"] < 1.6 < before
+    if "noise" not in condition:
+        assert r["contact_rms_px"] < TARGETS["contact_rms_px"]
+    assert r["contact_missing"] == 0 and r["final_state_ok"]
+
+
 @pytest.mark.parametrize("condition, before", [("frontlit", (3.47, 0.84)), ("strip 3 px", (3.81, 6.48)),
                                                ("defocus 1.5 px + exposure 0.8", (4.23, 7.74))])
 def test_closing_contact_lines_at_a_grazing_crossing(condition, before):

@@ -9,8 +9,8 @@ from scipy.spatial import cKDTree
 
 from pipeline.track import artificial as art
 from pipeline.track.image import make_normalizer
-from pipeline.track.strip import (StripState, arc_length, bridge_hidden, lost_end_nodes, measure_rest,
-                                  mirrored_thickness, reacquire_end, resample, resting_thickness,
+from pipeline.track.strip import (StripState, arc_length, bridge_hidden, doubling_back, lost_end_nodes,
+                                  measure_rest, mirrored_thickness, reacquire_end, resample, resting_thickness,
                                   self_touching, strip_over_mirror, support_surface_beside, update_strip)
 
 H, W = 256, 512
@@ -626,3 +626,24 @@ def test_row_percentile_matches_numpy(q):
     a[5] = 0.25                                        # a constant row
     assert np.allclose(_row_percentile(a, q), np.percentile(a, q, axis=1), rtol=0, atol=1e-6)
 
+
+
+@pytest.mark.parametrize("k", [2, 3, 5])
+def test_doubling_back_on_arcs_and_hairpins(k):
+    # on a circular arc of radius r with nodes ds apart the chords from k nodes before a node and to k
+    # nodes after it meet at k ds / r: a chain doubles back where that exceeds 90 degrees
+    ds = 1.5
+    bound = 2 * k * ds / np.pi
+    for r, expect in ((1.05 * bound, False), (0.95 * bound, True)):
+        u = np.arange(40) * ds / r
+        arc = np.column_stack([r * np.sin(u), r * (1 - np.cos(u))])
+        assert doubling_back(arc, k).all() == expect and doubling_back(arc, k).any() == expect
+    # a straight chain with a hairpin (out 20 nodes, back 20): only the nodes within k of the turn
+    out = np.column_stack([np.arange(21) * ds, np.zeros(21)])
+    back = np.column_stack([np.arange(19, -1, -1) * ds, np.full(20, 2.0)])
+    bent = np.vstack([out, back])
+    d = doubling_back(bent, k)
+    assert d.any()
+    hit = np.flatnonzero(d)
+    assert hit.min() >= 20 - 2 * k and hit.max() <= 21 + 2 * k
+    assert not doubling_back(out, k).any()

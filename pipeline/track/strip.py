@@ -64,6 +64,10 @@ class StripState:
     #: silhouette, the support it lies on); False where inferred: interpolated across unobserved
     #: nodes, bridged (:func:`bridge_hidden`) or carried (:func:`carry_hidden_ends`).  None: all.
     measured: np.ndarray | None = None
+    #: the update cut a stretch where the chain doubled back (see :func:`doubling_back`): the arc
+    #: lengths beyond it changed, so positions held along the chain (contact lines) are to be
+    #: placed on it again
+    cut_back: bool = False
 
     @property
     def measured_fraction(self) -> float:
@@ -1263,6 +1267,31 @@ def _fill_unobserved(delta, okn, nfit):
     return filled
 
 
+#: a chain whose chords from FOLD_BACK_SPAN thicknesses before a node and to as far after it meet
+#: at more than 90 degrees doubles back there (see doubling_back)
+FOLD_BACK_SPAN = 1.5
+
+
+def doubling_back(nodes: np.ndarray, k: int) -> np.ndarray:
+    """Nodes of the stretches where a chain turns back on itself: for each node i whose chord from
+    node i - k and chord to node i + k meet at more than 90 degrees, the nodes i - k .. i + k
+    (bool, shape (M,)).  A loop or hairpin k nodes across; a smooth fold turns far less over that
+    span (a wrap's arm bend of 2.5 thicknesses' radius about 35 degrees over 1.5 thicknesses)."""
+    return _doubling_back(np.ascontiguousarray(nodes, dtype=np.float64), int(k))
+
+
+@njit(cache=True)
+def _doubling_back(nodes, k):
+    m = nodes.shape[0]
+    out = np.zeros(m, np.bool_)
+    for i in range(k, m - k):
+        ax, ay = nodes[i, 0] - nodes[i - k, 0], nodes[i, 1] - nodes[i - k, 1]
+        bx, by = nodes[i + k, 0] - nodes[i, 0], nodes[i + k, 1] - nodes[i, 1]
+        if ax * bx + ay * by < 0.0:
+            out[i - k:i + k + 1] = True
+    return out
+
+
 @njit(cache=True, error_model="numpy")
 def _weighted_smooth(x, w, kernel):
     """Gaussian-weighted mean of ``x`` with weights ``w`` along a chain, ends held ('nearest')."""
@@ -1457,6 +1486,7 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
     observed = 0.0
     hidden_dry = np.zeros(m, bool)
     seen_first = None
+    cut_back = False
     free_end = None
     touching = None
     touch_end = (False, False)
@@ -1649,6 +1679,20 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         if smooth > 0:
             delta = _weighted_smooth(delta, w, _gauss_kernel(smooth))
         nodes = nodes + delta[:, None] * q
+        back = doubling_back(nodes, max(2, int(np.ceil(FOLD_BACK_SPAN * thickness / spacing))))
+        if back.any() and np.count_nonzero(~back) >= 2:
+            # the chain turns back on itself within a few thicknesses (a loop or a hairpin, drawn by
+            # the edges of something else: the drop's outline where an arm meets it). No elastic
+            # strip bends that tightly (its faces would be strained by tens of per cent): the
+            # stretch is cut, its nodes put on the straight line between its neighbours and the chain
+            # spaced evenly again (the ends' search then restores its length)
+            idx, keep = np.flatnonzero(back), np.flatnonzero(~back)
+            for c in range(2):
+                nodes[idx, c] = np.interp(idx, keep, nodes[keep, c])
+            measured &= ~back
+            w0 = np.where(back, 0.0, w0)
+            nodes = resample(nodes, m)
+            cut_back = True
         if wet is not None and not okn.all():
             dry = (s_nodes < wet[0] - 2.0 - MENISCUS_PX) | (s_nodes > wet[1] + 2.0 + MENISCUS_PX)
             bridged = bridge_hidden(nodes, w0 >= 0.5, dry, nfit)
@@ -1749,7 +1793,7 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
     return StripState(nodes=nodes, thickness=thickness, level=state.level, length=length,
                       observed=observed, thickness_clean=thickness_clean, rest_length=ref, held=held,
                       hidden_nodes=_hidden_beyond(hidden_dry, s_nodes, wet),
-                      measured=measured)
+                      measured=measured, cut_back=cut_back)
 
 
 #: a lone edge facing the support may lie across the wedge of a gap under the strip within this many

@@ -754,6 +754,15 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
                 lost_strip.append(i)
                 new = state  # keep the last good centreline
             prev_nodes = state.nodes
+            if new.cut_back and prev_contacts is not None and not lost:
+                # a stretch where the chain doubled back was cut: the arc lengths beyond it moved, so
+                # the last contact lines are placed on the new chain again (their points on the last
+                # one, projected) and their motion restarts
+                pts = np.column_stack([np.interp(prev_contacts, arc_length(state.nodes), state.nodes[:, c])
+                                       for c in range(2)])
+                sp, _ = project(pts, new.nodes)
+                prev_contacts, prev2_contacts = (float(sp[0]), float(sp[1])), None
+                s_mid = 0.5 * (prev_contacts[0] + prev_contacts[1])
             state = new
             strip_nodes[i] = state.nodes.copy()
             strip_meas[i] = np.zeros(len(state.nodes), bool) if lost else state.measured
