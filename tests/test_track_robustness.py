@@ -132,6 +132,21 @@ def test_closing_arm_left_on_the_background_is_found_again():
     assert abs(r["R_err_pct"]) < TARGETS["R_err_pct"] and abs(r["U_err_pct"]) < TARGETS["U_err_pct"]
 
 
+@pytest.mark.parametrize("seed, before", [(3, 1.00), (11, 5.61)])
+def test_thick_closing_arm_hidden_in_front_of_the_drop(seed, before):
+    """A 10 px strip's closing arm in front of the backlit drop is dark on dark; a node or two amid the
+    hidden stretch showed edges (the refraction spot's, the outline's), which split the stretch, so it
+    was not bridged and the arm followed the outline (worst frame ``before`` px).  In front of a drop
+    as dark as the strip such islands are bridged over: every target met (0.36-0.37 px over four noise
+    draws)."""
+    r = track_grid_point("strip 10 px", "fold-closing", seed=seed)
+    assert "error" not in r, r.get("error")
+    for key, limit in TARGETS.items():
+        assert abs(r[key]) < limit, f"{key} = {r[key]:.3g} (target {limit})"
+    assert TARGETS["centerline_worst_rms_px"] < before
+    assert r["contact_missing"] == 0 and r["final_state_ok"]
+
+
 @pytest.mark.parametrize("condition, seed, before", [("frontlit + noise 4 %", 3, 12.7),
                                                      ("frontlit + noise 4 %", 5, 15.7),
                                                      ("frontlit + vignetting 0.4", 7, 8.0), ("frontlit", 11, 2.9)])

@@ -423,6 +423,36 @@ def test_bridge_puts_a_hidden_straight_stretch_back_on_the_arm():
         assert np.array_equal(out[observed], nodes[observed])
 
 
+def test_bridge_over_a_stray_observation_in_front_of_a_dark_drop():
+    """A hidden stretch of a straight arm with two nodes "observed" amid it, pulled 6 px off (in
+    front of a drop as dark as the strip: an edge of its refraction spot or outline): without
+    ``islands`` the two nodes split the stretch and neither part is bridged (each lacks observed
+    neighbours); with it the stretch is bridged onto the arm through them.  Three such nodes, or a
+    pair next to the wet zone, are kept as observed."""
+    truth = _arm()
+    nodes = truth.copy()
+    hid = np.zeros(len(nodes), bool)
+    hid[28:52] = True
+    off = np.array([np.sin(0.3), np.cos(0.3)])
+    nodes[hid] += off * 3.0
+    nodes[39:41] += off * 3.0
+    observed = ~hid
+    observed[39:41] = True
+    dry = np.ones(len(nodes), bool)
+    kept = bridge_hidden(nodes, observed, dry, span=6)
+    assert np.array_equal(kept, nodes)
+    out = bridge_hidden(nodes, observed, dry, span=6, islands=True)
+    assert np.max(np.hypot(*(out - truth).T)) < 1e-6
+    three = observed.copy()
+    three[41] = True
+    out3 = bridge_hidden(nodes, three, dry, span=6, islands=True)
+    assert np.array_equal(out3[39:42], nodes[39:42])
+    # the pair next to the wet zone (not dry on both sides) is not an island of the dry arm
+    wet_next = dry.copy()
+    wet_next[38] = False
+    assert np.array_equal(bridge_hidden(nodes, observed, wet_next, span=6, islands=True)[39:41], nodes[39:41])
+
+
 def test_bridge_follows_a_gently_curved_arm_and_leaves_short_or_open_runs():
     """On an arc of radius 400 px (a dry arm bent by its inertia) the Hermite bridge over 32 px stays
     within 0.12 px of it (the chord is 0.32 px off in the middle; the tangents, principal axes of 12 px

@@ -1436,7 +1436,8 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
                  smooth: float = 1.0, single_max: float = 1.5,
                  wet: tuple[float, float] | None = None,
                  floor: tuple[float, float] | None = None, noise: float | None = None,
-                 previous: np.ndarray | None = None, capped: np.ndarray | None = None) -> StripState:
+                 previous: np.ndarray | None = None, capped: np.ndarray | None = None,
+                 drop_hides: bool = False) -> StripState:
     """Track the centreline into a new frame, starting from ``state``.
 
     Parameters
@@ -1471,6 +1472,11 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         Nodes whose predicted motion was capped: where an end's nodes were,
         the prediction is bent there, and the tip nodes are put on the
         strip's observed axis (:func:`_tips_on_axis`).
+    drop_hides : bool
+        The drop's body is about as dark as the strip (backlit): an arm in
+        front of its silhouette cannot be seen, and a few nodes with an edge
+        amid a hidden dry stretch are bridged over (:func:`bridge_hidden`,
+        ``islands``).
 
     Returns
     -------
@@ -1695,7 +1701,7 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             cut_back = True
         if wet is not None and not okn.all():
             dry = (s_nodes < wet[0] - 2.0 - MENISCUS_PX) | (s_nodes > wet[1] + 2.0 + MENISCUS_PX)
-            bridged = bridge_hidden(nodes, w0 >= 0.5, dry, nfit)
+            bridged = bridge_hidden(nodes, w0 >= 0.5, dry, nfit, islands=drop_hides)
             measured &= ~np.any(bridged != nodes, axis=1)
             nodes = bridged
         # the tip nodes follow the prediction's shape (bent on a fast-turning arm): put them on
@@ -1928,6 +1934,8 @@ TOUCH_MARGIN_PX = 4.0
 
 #: fewest unobserved dry nodes in a row bridged geometrically (:func:`bridge_hidden`)
 BRIDGE_MIN_NODES = 4
+#: observed nodes this few between hidden dry nodes on both sides are bridged over (see bridge_hidden)
+BRIDGE_ISLAND_NODES = 2
 
 
 def self_touching(nodes: np.ndarray, thickness: float, margin: float = TOUCH_MARGIN_PX) -> np.ndarray:
@@ -1975,7 +1983,7 @@ def _self_touching(nodes, thickness, margin):
 
 
 def bridge_hidden(nodes: np.ndarray, observed: np.ndarray, dry: np.ndarray, span: int,
-                  min_run: int = BRIDGE_MIN_NODES) -> np.ndarray:
+                  min_run: int = BRIDGE_MIN_NODES, islands: bool = False) -> np.ndarray:
     """Unobserved stretches of a dry arm between two observed parts, bridged by a smooth curve.
 
     A dry arm passing in front of the drop's silhouette (a strip narrower
@@ -2005,6 +2013,10 @@ def bridge_hidden(nodes: np.ndarray, observed: np.ndarray, dry: np.ndarray, span
         Nodes on a dry arm (clear of the wet zone and its meniscus).
     span : int
         Observed nodes used for each tangent.
+    islands : bool
+        Runs of at most ``BRIDGE_ISLAND_NODES`` observed dry nodes between
+        unobserved dry ones count as unobserved (the arm cannot be seen in
+        front of the drop: :func:`update_strip`, ``drop_hides``).
 
     Returns
     -------
@@ -2013,6 +2025,15 @@ def bridge_hidden(nodes: np.ndarray, observed: np.ndarray, dry: np.ndarray, span
     m = nodes.shape[0]
     if np.count_nonzero(~observed & dry) < min_run:
         return nodes
+    if islands:
+        # a few nodes "observed" in the middle of a hidden dry stretch in front of a drop as dark as
+        # the strip (the refraction spot's edge, the silhouette's outline, noise) do not show the arm:
+        # the stretch is bridged through them
+        observed = observed.copy()
+        runs = np.flatnonzero(np.diff(np.concatenate([[0], observed.astype(np.int8), [0]])))
+        for i, j in zip(runs[::2], runs[1::2]):
+            if j - i <= BRIDGE_ISLAND_NODES and i > 0 and j < m and dry[i - 1] and dry[j] and dry[i:j].all():
+                observed[i:j] = False
     out = nodes.copy()
     # the runs [i, j] of unobserved nodes
     ends = np.flatnonzero(np.diff(np.concatenate([[0], (~observed).astype(np.int8), [0]])))

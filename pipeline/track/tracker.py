@@ -270,6 +270,9 @@ CORRUPT_RUN_MAX = 3
 #: frames at the end of a recording, with no later frame to compare with, are corrupt where they
 #: depart by more than this many times CORRUPT_FRACTION from the last frame kept
 CORRUPT_END = 2.0
+#: a drop whose body's feature level is this fraction of the strip's or more (backlit: both dark)
+#: hides an arm passing in front of it (see pipeline.track.strip.update_strip, drop_hides)
+DROP_HIDES_STRIP = 0.8
 
 
 def _first_sound(frames, first: int, f0: np.ndarray, n: int, full_scale: float, usable: np.ndarray,
@@ -748,7 +751,8 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
         for i, F in stream:
             # --- strip (predicted with the last motion)
             new = _track_strip(F, state, prev_nodes if contact_started else None, s, prev_contacts,
-                               (a_line, b_line + 0.05), noise)
+                               (a_line, b_line + 0.05), noise,
+                               drop_hides=rim is not None and rim >= DROP_HIDES_STRIP * state.level)
             lost = new.observed < 0.3
             if lost:
                 lost_strip.append(i)
@@ -1058,7 +1062,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
 
 
 def _track_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None, s: TrackSettings,
-                 wet, floor, noise) -> StripState:
+                 wet, floor, noise, drop_hides: bool = False) -> StripState:
     """The strip in a new frame (:func:`_follow_strip`), a lost dry end searched for afresh.
 
     After impact, a dry end with ``LOST_END_NODES`` or more interior nodes
@@ -1075,7 +1079,7 @@ def _track_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None
     kept the lost closing arms of the 3 px strip, 2.1 px worst frame, where
     the turn found them).
     """
-    new = _follow_strip(F, state, prev_nodes, s, wet, floor, noise)
+    new = _follow_strip(F, state, prev_nodes, s, wet, floor, noise, drop_hides)
     if prev_nodes is None or wet is None:
         return new
     m = new.nodes.shape[0]
@@ -1099,14 +1103,14 @@ def _track_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None
         pred = StripState(turned, new.thickness, new.level, new.length, thickness_clean=new.thickness_clean,
                           rest_length=new.rest_length, hidden_nodes=state.hidden_nodes)
         alt = update_strip(F, pred, s.search_px, s.strip_iterations, s.smooth_nodes, wet=wet, floor=floor,
-                           noise=noise, previous=turned)
+                           noise=noise, previous=turned, drop_hides=drop_hides)
         if lost(alt, side) <= 0.5 * n_lost and alt.measured_fraction >= new.measured_fraction - 0.05:
             new = alt
     return new
 
 
 def _follow_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None, s: TrackSettings,
-                  wet, floor, noise) -> StripState:
+                  wet, floor, noise, drop_hides: bool = False) -> StripState:
     """The strip in a new frame, predicted with its last motion (after impact).
 
     The prediction moves every node by its last motion, damped (x 0.8) and
@@ -1142,7 +1146,7 @@ def _follow_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | Non
                               hidden_nodes=state.hidden_nodes)
         return update_strip(F, pred, s.search_px, s.strip_iterations if prev_nodes is not None else 1,
                             s.smooth_nodes, wet=wet, floor=floor, noise=noise, previous=state.nodes,
-                            capped=capped)
+                            capped=capped, drop_hides=drop_hides)
 
     new = run(0.5)
     if prev_nodes is None or new.hidden_nodes > 1 or \
