@@ -132,6 +132,24 @@ def test_closing_arm_left_on_the_background_is_found_again():
     assert abs(r["R_err_pct"]) < TARGETS["R_err_pct"] and abs(r["U_err_pct"]) < TARGETS["U_err_pct"]
 
 
+def test_arm_beyond_the_image_is_not_cut():
+    """An impact off the centre (0.42 L) drives a closing arm out of the image's top: its nodes there
+    have no edges, and the chain can turn back on itself beyond the border.  Cut there as a loop drawn
+    by edges would be (doubling_back), the end was pulled back into view and the part in view lost:
+    95 px worst frame.  A stretch out of view is not cut: 31 px, as without the cut (an end out of
+    view is a limit: docs/track.md), the warning given, the final state right."""
+    import dataclasses
+
+    from pipeline.bench.track import track_synthetic
+    from pipeline.synth import render_frames
+    sc, op = grid_point("backlit", "fold-closing")
+    sc = dataclasses.replace(sc, impact_position_mm=0.42 * sc.strip_length_mm)
+    res, e = track_synthetic(sc, op, list(render_frames(sc, op, seed=3)))
+    assert any("out of view" in w for w in res.summary["warnings"])
+    assert e["centerline_worst_rms_px"] < 40.0
+    assert e["final_state_ok"] and e["contact_missing"] == 0
+
+
 @pytest.mark.parametrize("seed, before", [(3, 1.00), (11, 5.61)])
 def test_thick_closing_arm_hidden_in_front_of_the_drop(seed, before):
     """A 10 px strip's closing arm in front of the backlit drop is dark on dark; a node or two amid the

@@ -1685,7 +1685,19 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         if smooth > 0:
             delta = _weighted_smooth(delta, w, _gauss_kernel(smooth))
         nodes = nodes + delta[:, None] * q
-        back = doubling_back(nodes, max(2, int(np.ceil(FOLD_BACK_SPAN * thickness / spacing))))
+        k_back = max(2, int(np.ceil(FOLD_BACK_SPAN * thickness / spacing)))
+        back = doubling_back(nodes, k_back)
+        if back.any():
+            # only a stretch in view and clear of the chain's ends: a hook at a tip (its nodes placed
+            # by the end search and the tip rules, not by edges) or an end beyond the image's border
+            # is left to those rules
+            hh, ww = feature.shape
+            runs = np.flatnonzero(np.diff(np.concatenate([[0], back.astype(np.int8), [0]])))
+            for i, j in zip(runs[::2], runs[1::2]):
+                in_view = (nodes[i:j, 0] >= 0) & (nodes[i:j, 0] <= ww - 1) & (nodes[i:j, 1] >= 0) \
+                    & (nodes[i:j, 1] <= hh - 1)
+                if not in_view.all():
+                    back[i:j] = False
         if back.any() and np.count_nonzero(~back) >= 2:
             # the chain turns back on itself within a few thicknesses (a loop or a hairpin, drawn by
             # the edges of something else: the drop's outline where an arm meets it). No elastic
