@@ -1688,9 +1688,8 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         k_back = max(2, int(np.ceil(FOLD_BACK_SPAN * thickness / spacing)))
         back = doubling_back(nodes, k_back)
         if back.any():
-            # only a stretch in view and clear of the chain's ends: a hook at a tip (its nodes placed
-            # by the end search and the tip rules, not by edges) or an end beyond the image's border
-            # is left to those rules
+            # only a stretch in view: an end beyond the image's border has no edges to place it, and
+            # where it turns back there the cut would pull it into view (it is left to the end rules)
             hh, ww = feature.shape
             runs = np.flatnonzero(np.diff(np.concatenate([[0], back.astype(np.int8), [0]])))
             for i, j in zip(runs[::2], runs[1::2]):
