@@ -150,6 +150,22 @@ def test_arm_beyond_the_image_is_not_cut():
     assert e["final_state_ok"] and e["contact_missing"] == 0
 
 
+@pytest.mark.parametrize("condition, seed, before", [("strip 3 px", 7, 0.64), ("R 60 px, 512 px wide", 5, 0.86)])
+def test_arm_just_hidden_in_front_of_the_drop_is_carried_with_its_motion(condition, seed, before):
+    """Closing arms sweeping over the backlit drop are, for a frame or a few, wholly hidden in front of
+    it, and carried: turned rigidly with the wet zone's chord next to the contact line.  Carried from
+    the last frame's shape, an end just hidden lagged by its last turn (the chord rotates less than the
+    arm): the tips 1.5 px off, worst frame ``before`` px.  From the prediction's shape (the last
+    motion, damped) every target is met.  (An end hidden for longer keeps its last shape: the demo's
+    closing drops, test_track_recordings, hold their limits.)"""
+    r = track_grid_point(condition, "fold-closing", seed=seed)
+    assert "error" not in r, r.get("error")
+    for key, limit in TARGETS.items():
+        assert abs(r[key]) < limit, f"{key} = {r[key]:.3g} (target {limit})"
+    assert TARGETS["centerline_worst_rms_px"] < before
+    assert r["contact_missing"] == 0 and r["final_state_ok"]
+
+
 @pytest.mark.parametrize("seed, before", [(3, 1.00), (11, 5.61)])
 def test_thick_closing_arm_hidden_in_front_of_the_drop(seed, before):
     """A 10 px strip's closing arm in front of the backlit drop is dark on dark; a node or two amid the

@@ -1467,7 +1467,8 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
     previous : ndarray, shape (M, 2), optional
         The previous frame's centreline without the velocity prediction: the
         shape a dry end hidden inside the drop's silhouette keeps (see
-        :func:`carry_hidden_ends`; default: ``state.nodes``).
+        :func:`carry_hidden_ends`; default: ``state.nodes``); one mostly seen
+        in that frame (``state.measured``) keeps the prediction's.
     capped : ndarray of bool, shape (M,), optional
         Nodes whose predicted motion was capped: where an end's nodes were,
         the prediction is bent there, and the tip nodes are put on the
@@ -1778,7 +1779,27 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         if floor is not None:
             nodes[:, 1] = np.minimum(nodes[:, 1], floor[0] * nodes[:, 0] + floor[1])
     if wet is not None and noise is not None and seen_first is not None:
-        carried = carry_hidden_ends(nodes, state.nodes if previous is None else previous, hidden_dry,
+        shape = state.nodes if previous is None else previous
+        if previous is not None and state.measured is not None:
+            # a dry end mostly seen in the last frame keeps the prediction's shape (the last frame's
+            # moved by its damped last motion) where it is hidden now: carried from the last frame's
+            # shape, an arm turning fast over the drop lagged by its last turn, the wet zone's chord
+            # it is turned with rotating less than the arm (R 60 px closing arms 0.72-0.86 px worst
+            # frame, a 3 px strip's 0.64-0.66 px; now 0.48-0.57 and 0.34 px).  An end hidden for
+            # longer keeps its last shape: its last motion was itself carried, and adding it frame
+            # after frame walked the demo's dry ends, hidden inside the drop for 12 frames, off by 9 px
+            # (only an end in view: beyond the image's border there is no edge to have seen it by)
+            shape = previous.copy()
+            half_m = m // 2
+            hh, ww = feature.shape
+            for part, end in ((slice(0, half_m), s_nodes < wet[0] - 2.0 - MENISCUS_PX),
+                              (slice(half_m, m), s_nodes > wet[1] + 2.0 + MENISCUS_PX)):
+                end = end[part]
+                p = state.nodes[part][end]
+                if end.any() and state.measured[part][end].mean() >= 0.5 and \
+                        np.all((p[:, 0] >= 0) & (p[:, 0] <= ww - 1) & (p[:, 1] >= 0) & (p[:, 1] <= hh - 1)):
+                    shape[part] = state.nodes[part]
+        carried = carry_hidden_ends(nodes, shape, hidden_dry,
                                     seen_first & ~hidden_dry, s_nodes, wet,
                                     free=tuple(f or t for f, t in zip(free_end, touch_end)))
         moved = np.any(carried != nodes, axis=1)

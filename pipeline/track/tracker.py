@@ -1143,7 +1143,7 @@ def _follow_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | Non
             vel = 0.8 * vel * np.minimum(1.0, cap * s.search_px / np.maximum(sp, 1e-9))[:, None]
             pred = StripState(state.nodes + vel, state.thickness, state.level, state.length,
                               thickness_clean=state.thickness_clean, rest_length=state.rest_length,
-                              hidden_nodes=state.hidden_nodes)
+                              hidden_nodes=state.hidden_nodes, measured=state.measured)
         return update_strip(F, pred, s.search_px, s.strip_iterations if prev_nodes is not None else 1,
                             s.smooth_nodes, wet=wet, floor=floor, noise=noise, previous=state.nodes,
                             capped=capped, drop_hides=drop_hides)
