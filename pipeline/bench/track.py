@@ -87,9 +87,8 @@ GRID_CONDITIONS = {
 
 #: the wrap where the condition's liquid would not fit inside the arms with the preset's wet zone
 #: (Scenario refuses a wrap whose liquid shows between its dry arms): its liquid area (in the view)
-#: lowered until it fits, the drop's radius kept
-GRID_WRAP = {"strip 10 px": dict(liquid_area_mm2=0.90 * math.pi * 0.7 ** 2),
-             "R 60 px, 512 px wide": dict(liquid_area_mm2=0.95 * math.pi * 1.2 ** 2)}
+#: lowered to this fraction of the drop's pi R^2 until it fits, the drop's radius kept
+GRID_WRAP_LIQUID = {"strip 10 px": 0.90, "R 60 px, 512 px wide": 0.95}
 
 
 def grid_point(condition: str, preset: str, seed: int = 3):
@@ -99,8 +98,9 @@ def grid_point(condition: str, preset: str, seed: int = 3):
     pre = dict(GRID_PRESETS[preset])
     if preset == "fold-encapsulated" and "spreading_max_mm" in sc_kw:
         pre["spreading_max_mm"] = 2.45 * sc_kw["spreading_max_mm"]
-    if preset == "fold-encapsulated":
-        pre.update(GRID_WRAP.get(condition, {}))
+    if preset == "fold-encapsulated" and condition in GRID_WRAP_LIQUID:
+        r = sc_kw.get("drop_radius_mm", GRID_BASE["drop_radius_mm"])
+        pre["liquid_area_mm2"] = GRID_WRAP_LIQUID[condition] * math.pi * r ** 2
     sc = Scenario(**{**GRID_BASE, **pre, **{k: v for k, v in sc_kw.items() if k != "spreading_max_mm"
                                              or preset != "fold-encapsulated"}})
     return sc, Optics(**{"noise": 0.02, **op_kw})

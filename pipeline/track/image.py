@@ -437,6 +437,13 @@ def _histogram_levels(sub, n_levels, full_scale):
     return lo, hi, n_sat
 
 
+def in_view(points: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """Which of the points (x, y px, shape (n, 2)) lie within an image of ``shape`` (h, w): between
+    the first and the last pixel centres, both ways (bool, shape (n,))."""
+    h, w = shape[:2]
+    return (points[:, 0] >= 0) & (points[:, 0] <= w - 1) & (points[:, 1] >= 0) & (points[:, 1] <= h - 1)
+
+
 def clamp(x: float, lo: float, hi: float) -> float:
     """``x`` limited to [lo, hi] (NaN stays NaN), for plain floats: np.clip costs ~10 us a call."""
     return min(max(x, lo), hi)

@@ -24,7 +24,7 @@ import numpy as np
 from numba import njit
 from scipy.ndimage import median_filter
 
-from pipeline.track.image import bilinear_at, bilinear_inside, clamp, sample
+from pipeline.track.image import bilinear_at, bilinear_inside, clamp, in_view, sample
 
 
 @dataclass
@@ -1078,6 +1078,12 @@ def _upper_band_row(f: np.ndarray, strong: np.ndarray, h: int, thickness_hint: f
     return float(r), float(rowscore[r])
 
 
+def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """The runs of True in a 1-D bool array, as (start, stop) pairs (stop exclusive)."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
+    return [(int(i), int(j)) for i, j in zip(edges[::2], edges[1::2])]
+
+
 def _present_runs(present: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(starts, ends) of the runs of True (end exclusive), gaps of a few noisy columns closed
     (a median over 9 columns)."""
@@ -1468,7 +1474,8 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         The previous frame's centreline without the velocity prediction: the
         shape a dry end hidden inside the drop's silhouette keeps (see
         :func:`carry_hidden_ends`; default: ``state.nodes``); one mostly seen
-        in that frame (``state.measured``) keeps the prediction's.
+        in that frame (``state.measured``) keeps the prediction's
+        (``state.nodes``).
     capped : ndarray of bool, shape (M,), optional
         Nodes whose predicted motion was capped: where an end's nodes were,
         the prediction is bent there, and the tip nodes are put on the
@@ -1691,12 +1698,8 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         if back.any():
             # only a stretch in view: an end beyond the image's border has no edges to place it, and
             # where it turns back there the cut would pull it into view (it is left to the end rules)
-            hh, ww = feature.shape
-            runs = np.flatnonzero(np.diff(np.concatenate([[0], back.astype(np.int8), [0]])))
-            for i, j in zip(runs[::2], runs[1::2]):
-                in_view = (nodes[i:j, 0] >= 0) & (nodes[i:j, 0] <= ww - 1) & (nodes[i:j, 1] >= 0) \
-                    & (nodes[i:j, 1] <= hh - 1)
-                if not in_view.all():
+            for i, j in true_runs(back):
+                if not in_view(nodes[i:j], feature.shape).all():
                     back[i:j] = False
         if back.any() and np.count_nonzero(~back) >= 2:
             # the chain turns back on itself within a few thicknesses (a loop or a hairpin, drawn by
@@ -1779,29 +1782,11 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         if floor is not None:
             nodes[:, 1] = np.minimum(nodes[:, 1], floor[0] * nodes[:, 0] + floor[1])
     if wet is not None and noise is not None and seen_first is not None:
-        shape = state.nodes if previous is None else previous
-        if previous is not None and state.measured is not None:
-            # a dry end mostly seen in the last frame keeps the prediction's shape (the last frame's
-            # moved by its damped last motion) where it is hidden now: carried from the last frame's
-            # shape, an arm turning fast over the drop lagged by its last turn, the wet zone's chord
-            # it is turned with rotating less than the arm (R 60 px closing arms 0.72-0.86 px worst
-            # frame, a 3 px strip's 0.64-0.66 px; now 0.48-0.57 and 0.34 px).  An end hidden for
-            # longer keeps its last shape: its last motion was itself carried, and adding it frame
-            # after frame walked the demo's dry ends, hidden inside the drop for 12 frames, off by 9 px
-            # (only an end in view: beyond the image's border there is no edge to have seen it by)
-            shape = previous.copy()
-            half_m = m // 2
-            hh, ww = feature.shape
-            for part, end in ((slice(0, half_m), s_nodes < wet[0] - 2.0 - MENISCUS_PX),
-                              (slice(half_m, m), s_nodes > wet[1] + 2.0 + MENISCUS_PX)):
-                end = end[part]
-                p = state.nodes[part][end]
-                if end.any() and state.measured[part][end].mean() >= 0.5 and \
-                        np.all((p[:, 0] >= 0) & (p[:, 0] <= ww - 1) & (p[:, 1] >= 0) & (p[:, 1] <= hh - 1)):
-                    shape[part] = state.nodes[part]
-        carried = carry_hidden_ends(nodes, shape, hidden_dry,
+        carried = carry_hidden_ends(nodes, state.nodes if previous is None else previous, hidden_dry,
                                     seen_first & ~hidden_dry, s_nodes, wet,
-                                    free=tuple(f or t for f, t in zip(free_end, touch_end)))
+                                    free=tuple(f or t for f, t in zip(free_end, touch_end)),
+                                    moved=None if previous is None else state.nodes, seen=state.measured,
+                                    shape=feature.shape)
         moved = np.any(carried != nodes, axis=1)
         measured &= ~moved
         nodes = carried
@@ -2062,15 +2047,13 @@ def bridge_hidden(nodes: np.ndarray, observed: np.ndarray, dry: np.ndarray, span
         # the strip (the refraction spot's edge, the silhouette's outline, noise) do not show the arm:
         # the stretch is bridged through them
         observed = observed.copy()
-        runs = np.flatnonzero(np.diff(np.concatenate([[0], observed.astype(np.int8), [0]])))
-        for i, j in zip(runs[::2], runs[1::2]):
+        for i, j in true_runs(observed):
             if j - i <= BRIDGE_ISLAND_NODES and i > 0 and j < m and dry[i - 1] and dry[j] and dry[i:j].all():
                 observed[i:j] = False
     out = nodes.copy()
-    # the runs [i, j] of unobserved nodes
-    ends = np.flatnonzero(np.diff(np.concatenate([[0], (~observed).astype(np.int8), [0]])))
-    for i, j in zip(ends[::2], ends[1::2] - 1):
-        a, b = int(i) - 1, int(j) + 1
+    # the runs of unobserved nodes, between the observed nodes a and b
+    for i, j in true_runs(~observed):
+        a, b = i - 1, j
         if a < 0 or b >= m or np.count_nonzero(dry[a + 1:b]) < min_run:
             continue
         left = np.arange(max(0, a - span + 1), a + 1)
@@ -2256,7 +2239,8 @@ def trim_ends(nodes: np.ndarray, cut_left: float, cut_right: float) -> np.ndarra
 def carry_hidden_ends(nodes: np.ndarray, pred: np.ndarray, hidden: np.ndarray, clean: np.ndarray,
                       s_nodes: np.ndarray, wet: tuple[float, float], min_hidden: int = 2,
                       anchor_span: int = 8, meniscus: float = MENISCUS_PX,
-                      free: tuple[bool, bool] | None = None) -> np.ndarray:
+                      free: tuple[bool, bool] | None = None, moved: np.ndarray | None = None,
+                      seen: np.ndarray | None = None, shape: tuple[int, int] | None = None) -> np.ndarray:
     """Dry ends hidden inside the drop's silhouette, carried by continuity.
 
     A dry end (beyond the wet zone) with ``min_hidden`` or more nodes dark
@@ -2295,6 +2279,19 @@ def carry_hidden_ends(nodes: np.ndarray, pred: np.ndarray, hidden: np.ndarray, c
     free : (bool, bool), optional
         Ends seen against the background from their tip inward (see
         :func:`update_strip`): not carried.
+    moved, seen, shape : optional
+        The prediction (``pred`` moved by its damped last motion), the nodes
+        placed from the image in the frame of ``pred`` (bool, shape (M,)) and
+        the image's shape: an end mostly seen in that frame (half its nodes
+        beyond the meniscus or more) and whose predicted nodes lie in view is
+        carried from ``moved`` instead.  Carried from the last frame's shape,
+        an arm turning fast over the drop, just hidden, lagged by its last turn,
+        the wet zone's chord it is turned with rotating less than the arm (R 60
+        px closing arms 0.72-0.86 px worst frame, a 3 px strip's 0.64-0.66 px;
+        so 0.48-0.57 and 0.34 px).  An end hidden for longer keeps its last
+        shape: its last motion was itself carried, and adding it frame after
+        frame walked the demo's dry ends, hidden inside the drop for 12 frames,
+        9 px off; beyond the image's border no edge saw it.
 
     Returns
     -------
@@ -2317,6 +2314,11 @@ def carry_hidden_ends(nodes: np.ndarray, pred: np.ndarray, hidden: np.ndarray, c
             continue   # the end itself is seen from its tip inward: not carried
         if hid.size < min_hidden:
             continue
+        src = pred
+        if moved is not None and seen is not None and shape is not None:
+            end = dry[far]
+            if end.size and seen[end].mean() >= 0.5 and in_view(moved[end], shape).all():
+                src = moved
         step = 1 if side == 0 else -1
         k = int(dry[-1]) + step
         while 0 <= k < m and not clean[k]:
@@ -2328,12 +2330,12 @@ def carry_hidden_ends(nodes: np.ndarray, pred: np.ndarray, hidden: np.ndarray, c
         if not 0 <= b < m:
             continue
         t_new = out[b] - out[a]
-        t_old = pred[b] - pred[a]
+        t_old = src[b] - src[a]
         ang = np.arctan2(t_new[1], t_new[0]) - np.arctan2(t_old[1], t_old[0])
         c, s_ = np.cos(ang), np.sin(ang)
         rot = np.array([[c, -s_], [s_, c]])
         part = slice(0, a) if side == 0 else slice(a + 1, m)
-        out[part] = out[a] + (pred[part] - pred[a]) @ rot.T
+        out[part] = out[a] + (src[part] - src[a]) @ rot.T
     return out
 
 
