@@ -111,9 +111,10 @@ def test_contact_lines_hold_far_jumps_but_follow_fast_spreading():
     assert out[0] == pytest.approx(track[3][0] + v[0]) and out[1] == pytest.approx(track[3][1] + 3.0)
 
 
-def test_contact_hold_released_only_when_both_methods_agree():
+def test_contact_hold_released_when_both_methods_agree_or_a_lone_one_holds_steady():
     """A wrongly held contact line (a bad frame) is released once the circle and the dark run agree on
-    the new place for two frames; a lone method that keeps claiming a far place never releases it."""
+    the new place for two frames; a lone method releases it only after ``release_lone`` frames in a row
+    of steady moves (each claim within the jump limit of the last), never while it jumps about."""
     from pipeline.track.contact import ContactHold
     prev = (100.0, 200.0)
     hold = ContactHold(release_after=2)
@@ -123,12 +124,20 @@ def test_contact_hold_released_only_when_both_methods_agree():
     # frame 2: both methods still agree on 80: released
     out, rel = hold.apply((80.2, 200.0), (True, True), out, (0.0, 0.0), 8.0)
     assert rel and out == (80.2, 200.0)
-    # a lone method (no agreement) claiming a far place for many frames stays held
-    hold = ContactHold(release_after=2)
+    # a lone method (no agreement) jumping about far from the hold (each frame more than the jump
+    # limit from its last claim) stays held
+    hold = ContactHold(release_after=2, release_lone=3)
     cur = prev
-    for k in range(6):
-        cur, rel = hold.apply((60.0, 200.0), (False, True), cur, (0.0, 0.0), 8.0)
+    for k in range(8):
+        cur, rel = hold.apply((60.0 if k % 2 else 75.0, 200.0), (False, True), cur, (0.0, 0.0), 8.0)
         assert cur[0] == 100.0 and not rel
+    # ... claiming one far place steadily: the hold is the outlier, released after three steady moves
+    # (the first frame held jumped there)
+    hold = ContactHold(release_after=2, release_lone=3)
+    cur = prev
+    for k in range(4):
+        cur, rel = hold.apply((60.0 + 0.5 * k, 200.0), (False, True), cur, (0.0, 0.0), 8.0)
+        assert (cur[0] == 100.0 and not rel) if k < 3 else (rel and cur[0] == 61.5), (k, cur)
     # a side held last frame is predicted without motion (its last motion was not measured)
     hold = ContactHold(release_after=5)
     cur, _ = hold.apply((70.0, 200.0), (False, False), prev, (-3.0, 0.0), 8.0)

@@ -32,6 +32,9 @@ POINTS = [
     # an opaque strip on an opaque support: found as the step of the support's edge (was: no strip found)
     ("strip as dark as its support", "fold-open"),
     ("strip as dark as its support", "fold-closing"),
+    # its wrap: three nodes without an edge at the lift-off under the drop kept the prediction's kink
+    # (0.53-0.59 px worst frame); bridged by a smooth curve (pipeline.track.strip.bridge_gaps)
+    ("strip as dark as its support", "fold-encapsulated"),
     ("R 25 px", "fold-open"),
     ("defocus 1.5 px + exposure 0.8", "flat"),
     ("defocus 1.5 px + exposure 0.8", "fold-open"),
@@ -163,6 +166,20 @@ def test_arm_just_hidden_in_front_of_the_drop_is_carried_with_its_motion(conditi
     for key, limit in TARGETS.items():
         assert abs(r[key]) < limit, f"{key} = {r[key]:.3g} (target {limit})"
     assert TARGETS["centerline_worst_rms_px"] < before
+    assert r["contact_missing"] == 0 and r["final_state_ok"]
+
+
+def test_fast_blurred_closing_arm_keeps_its_tip():
+    """Closing arms blurred by defocus (1.5 px) and their motion (exposure 0.8) near the image's top,
+    noise draw 7: an arm's last two nodes hooked 3 px back down it, the end's search and the next
+    frame's prediction followed the hook, and the strip was lost from the next frame to the end (worst
+    frame 106 px, with the short gaps under the drop bridged and without the hook check).  A tip turning
+    back on its arm is cut (pipeline.track.strip.tip_hooks): worst frame under 0.8 px, contact lines
+    and the final state right."""
+    r = track_grid_point("defocus 1.5 px + exposure 0.8", "fold-closing", seed=7)
+    assert "error" not in r, r.get("error")
+    assert r["centerline_worst_rms_px"] < 0.8
+    assert r["contact_rms_px"] < TARGETS["contact_rms_px"]
     assert r["contact_missing"] == 0 and r["final_state_ok"]
 
 

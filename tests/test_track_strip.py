@@ -677,3 +677,115 @@ def test_doubling_back_on_arcs_and_hairpins(k):
     hit = np.flatnonzero(d)
     assert hit.min() >= 20 - 2 * k and hit.max() <= 21 + 2 * k
     assert not doubling_back(out, k).any()
+
+
+@pytest.mark.parametrize("k", [2, 3, 5])
+def test_tip_hooks_on_arcs_and_hooked_tips(k):
+    # the chord from k nodes before node m-1-j and the chord from there to the tip meet at (k + j) ds / 2r
+    # on an arc of radius r: at most k ds / r (j = k), the bound doubling_back uses
+    from pipeline.track.strip import tip_hooks
+    ds = 1.5
+    bound = 2 * k * ds / np.pi
+    u = np.arange(40) * ds / (1.05 * bound)
+    arc = np.column_stack([1.05 * bound * np.sin(u), 1.05 * bound * (1 - np.cos(u))])
+    arc = arc[u <= np.pi]    # a smooth wrap's bend up to half a turn
+    assert tip_hooks(arc, k) == (0, 0)
+    straight = np.column_stack([np.arange(30) * ds, np.zeros(30)])
+    assert tip_hooks(straight, k) == (0, 0)
+    # the last two nodes turned back down the arm (a hook 1.5 px across): both found, at that end only
+    hooked = np.vstack([straight, [[straight[-1, 0] + 0.5 * ds, 1.0], [straight[-1, 0] - 0.2 * ds, 2.0]]])
+    assert tip_hooks(hooked, k) == (0, 2)
+    assert tip_hooks(hooked[::-1], k) == (2, 0)
+
+
+def test_bridge_gaps_puts_a_kinked_run_back_on_the_strip_and_leaves_long_runs():
+    """Three unobserved nodes kept 2 px off a gently curved strip (the prediction's kink) are put back on
+    it (within 0.05 px); a run longer than ``max_run`` or without ``span`` observed nodes on a side is
+    left as it is."""
+    from pipeline.track.strip import bridge_gaps
+    r = 200.0
+    u = np.arange(60) * 1.5 / r
+    truth = np.column_stack([r * np.sin(u), r * (1 - np.cos(u))])
+    kinked = truth.copy()
+    kinked[30:33, 1] -= 2.0
+    obs = np.ones(60, bool)
+    obs[30:33] = False
+    fixed = bridge_gaps(kinked, obs, max_run=3, span=3)
+    assert np.max(np.hypot(*(fixed - truth).T)) < 0.05
+    assert np.array_equal(bridge_gaps(kinked, obs, max_run=2, span=3), kinked)
+    short_side = obs.copy()
+    short_side[28] = False   # a lone unobserved node two before the run: only 1 observed node between
+    assert np.array_equal(bridge_gaps(kinked, short_side, max_run=3, span=3)[30:33], kinked[30:33])
+
+
+def test_end_profile_averaged_across_the_strip_errs_less():
+    """A flat strip (4 px, level 0.4) ending at columns 20.6 and 60.3 under noise 0.05 (front light with
+    noise 4 %), its chain's end nodes 0.6 px off its axis (one frame's noise: the profile along the end
+    tangent then runs obliquely across the end): the mean of three lines across the strip (END_ACROSS of
+    the thickness either side) finds the ends within 0.05 px on average and with at least 1.2 times
+    less RMS error than the single line over 40 noise draws."""
+    from pipeline.track.strip import END_ACROSS, find_ends
+    k = 8
+    yy = (np.arange(60 * k) + 0.5) / k - 0.5
+    xx = (np.arange(120 * k) + 0.5) / k - 0.5
+    x0, x1, yc = 20.6, 60.3, 30.2
+    fine = 0.4 * ((np.abs(yy - yc) < 2.0)[:, None] & ((xx > x0) & (xx < x1))[None, :])
+    a = END_ACROSS * 4.0
+    one, three = [], []
+    for seed in range(40):
+        F = _blurred(fine.astype(float), k, 0.6, 0.05, seed=seed)
+        nodes = np.column_stack([np.linspace(x0 + 2, x1 - 2, 30), np.full(30, yc)])
+        nodes[[0, -1], 1] += 0.6 if seed % 2 else -0.6
+        one.extend(np.array(find_ends(F, nodes, 0.4, 6.0)) - 2.0)
+        three.extend(np.array(find_ends(F, nodes, 0.4, 6.0, across=(a, a))) - 2.0)
+    one, three = np.array(one), np.array(three)
+    assert abs(three.mean()) < 0.05, three.mean()
+    assert np.sqrt(np.mean(one ** 2)) > 1.2 * np.sqrt(np.mean(three ** 2)), (one, three)
+
+
+def test_origin_is_the_left_end_averaged_along_the_strip_over_the_frames_at_rest():
+    """The output's origin (the left end in the first frame): along the strip the mean of the left ends
+    of the frames before impact, across it the first frame's rest line; frames from the impact on, and
+    a strip moving before impact, are not averaged."""
+    from pipeline.track.tracker import _rest_origin
+    rng = np.random.default_rng(4)
+    t = np.array([np.cos(0.02), np.sin(0.02)])            # a slightly tilted strip, left end at (40, 100)
+    n_t = np.array([-t[1], t[0]])
+    rest = np.array([40.0, 100.0]) + np.outer(np.linspace(0, 300, 201), t)
+    along, across = rng.normal(0.0, 0.3, 12), rng.normal(0.0, 0.3, 12)
+    frames = [rest + a * t + c * n_t for a, c in zip(along, across)]
+    frames[0] = rest.copy()
+    along[0] = across[0] = 0.0
+    frames += [rest + 8.0 * t] * 5                          # after impact: the strip pulled along
+    x, y = _rest_origin(frames, 0, 12.5, rest)
+    d = np.array([x, y]) - rest[0]
+    assert d @ t == pytest.approx(along[:12].mean(), abs=1e-9)   # frames 0-11: up to t_imp - 1
+    assert d @ n_t == pytest.approx(0.0, abs=1e-9)
+    # a strip sliding 1 px a frame before impact: the first frame's end is not among those lying together
+    sliding = [rest + k * t for k in range(12)]
+    assert _rest_origin(sliding, 0, 12.5, rest) == (40.0, 100.0)
+    # too few frames before impact to average: the first frame's end
+    assert _rest_origin(frames, 0, 2.5, rest) == (40.0, 100.0)
+
+
+def test_fast_arm_keeps_the_larger_step_where_the_small_one_lost_an_end(monkeypatch):
+    """A fast arm is tracked from its prediction capped to half the search window and, where that shows
+    a lost part, to twice it; a small step whose length had to be held (an end lost) gives way to the
+    larger step that kept its length while seeing nearly as much (within 0.01), even with no more
+    nodes seen (the small step's tip had slid 6.8 px along a blurred wrapping arm)."""
+    import pipeline.track.tracker as T
+    from pipeline.track.settings import TrackSettings
+    s = TrackSettings()
+    line = np.column_stack([np.linspace(50, 350, 201), np.full(201, 100.0)])
+    F = np.ones((200, 400), np.float32)                       # every node on the strip
+    prev = line - np.array([0.0, 10.0])                         # 10 px a frame: faster than the window
+    state = StripState(nodes=line, thickness=4.0, level=1.0, length=300.0, rest_length=300.0)
+
+    def fake(F_, pred, *a, **k):
+        step = float(np.max(np.hypot(*(pred.nodes - line).T)))
+        small = step < 0.5 * s.search_px + 1e-6
+        return StripState(nodes=pred.nodes, thickness=4.0, level=1.0, length=300.0, observed=0.96,
+                          rest_length=300.0, held=small)
+    monkeypatch.setattr(T, "update_strip", fake)
+    new = T._follow_strip(F, state, prev, s, wet=None, floor=None, noise=0.01)
+    assert not new.held and np.max(np.hypot(*(new.nodes - line).T)) > 0.5 * s.search_px

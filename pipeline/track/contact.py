@@ -592,14 +592,22 @@ class ContactHold:
     (the circle's crossing and the dark run's end, :attr:`ContactResult.agree`)
     agree with each other is released: the hold was wrong (a fast move, or a
     bad frame before), and the measurement is taken; the motion prediction
-    restarts from it.  A lone method is never enough to release.  A side held
-    in the last frame is predicted without motion (its last move was not
-    measured).
+    restarts from it.  A lone method releases a side only when, held away
+    from it, it has moved steadily for ``release_lone`` frames in a row (each
+    frame's claim within the jump limit of the one before):
+    the hold itself is then the outlier (a bad measurement accepted just
+    before it, the line held beside where it went: a closing arm on a support
+    as dark as the strip, held 6.5 px off for the 22 frames to the end while
+    the circle's crossing moved smoothly 6 px from it).  A side held in the
+    last frame is predicted without motion (its last move was not measured).
     """
 
-    def __init__(self, release_after: int = 2):
+    def __init__(self, release_after: int = 2, release_lone: int = 3):
         self.release_after = release_after
+        self.release_lone = release_lone
         self.count = [0, 0]
+        self.lone = [0, 0]
+        self.last_raw: list[float | None] = [None, None]
         self.held = [False, False]
 
     def apply(self, raw: tuple[float, float], agree: tuple[bool, bool], prev: tuple[float, float] | None,
@@ -607,23 +615,31 @@ class ContactHold:
         """(held or accepted contact lines, released: True when a side was released this frame)."""
         if prev is None or max_jump is None:
             self.count = [0, 0]
+            self.lone = [0, 0]
             self.held = [False, False]
+            self.last_raw = [float(raw[0]), float(raw[1])]
             return raw, False
         # a side held last frame stays where it was held (its last motion was not measured)
         v = (0.0, 0.0) if velocity is None else velocity
         v = tuple(0.0 if self.held[k] else v[k] for k in range(2))
         held = hold_jumps(raw, prev, max_jump, v)
+        lim = (max_jump, max_jump) if np.isscalar(max_jump) else max_jump
         out = list(held)
         released = False
         for k in range(2):
+            last_raw, self.last_raw[k] = self.last_raw[k], float(raw[k])
             self.held[k] = held[k] != raw[k]
             if not self.held[k]:
                 self.count[k] = 0
+                self.lone[k] = 0
                 continue
             self.count[k] = self.count[k] + 1 if agree[k] else 0
-            if self.count[k] >= self.release_after:
+            smooth = last_raw is not None and abs(raw[k] - last_raw) <= lim[k]
+            self.lone[k] = self.lone[k] + 1 if smooth else 0
+            if self.count[k] >= self.release_after or self.lone[k] >= self.release_lone:
                 out[k] = raw[k]
                 self.count[k] = 0
+                self.lone[k] = 0
                 self.held[k] = False
                 released = True
         return (out[0], out[1]), released

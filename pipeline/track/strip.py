@@ -1278,6 +1278,42 @@ def _fill_unobserved(delta, okn, nfit):
 FOLD_BACK_SPAN = 1.5
 
 
+def tip_hooks(nodes: np.ndarray, k: int) -> tuple[int, int]:
+    """How many nodes at each end of the chain turn back on the arm: (left, right).
+
+    :func:`doubling_back` looks ``k`` nodes either side of a node, so it
+    does not see a tip within ``k`` nodes of the end.  A tip bent back on its
+    arm (a fast closing arm blurred by its motion, defocus 1.5 px with
+    exposure 0.8: its last two nodes hooked 3 px back down it) sends the end's
+    search back along the arm, and the next frame's prediction with it (the
+    arm lost from the next frame on).  The right end's hook is the largest
+    ``j <= k`` for which the chord from node ``m-1-j`` to the tip meets the
+    arm's chord over the ``k`` nodes before node ``m-1-j`` at more than
+    90 degrees (and the left end's alike); 0: none.
+    """
+    hl, hr = _tip_hooks(np.ascontiguousarray(nodes, dtype=np.float64), int(k))
+    return int(hl), int(hr)
+
+
+@njit(cache=True)
+def _tip_hooks(nodes, k):
+    m = nodes.shape[0]
+    out = np.zeros(2, np.int64)
+    if m < 2 * k + 2:
+        return 0, 0
+    for side in range(2):
+        for j in range(1, k + 1):
+            if side == 1:
+                i0, i1, i2 = m - 1 - j - k, m - 1 - j, m - 1
+            else:
+                i0, i1, i2 = j + k, j, 0
+            ax, ay = nodes[i1, 0] - nodes[i0, 0], nodes[i1, 1] - nodes[i0, 1]
+            bx, by = nodes[i2, 0] - nodes[i1, 0], nodes[i2, 1] - nodes[i1, 1]
+            if ax * bx + ay * by < 0.0:
+                out[side] = j
+    return out[0], out[1]
+
+
 def doubling_back(nodes: np.ndarray, k: int) -> np.ndarray:
     """Nodes of the stretches where a chain turns back on itself: for each node i whose chord from
     node i - k and chord to node i + k meet at more than 90 degrees, the nodes i - k .. i + k
@@ -1324,9 +1360,14 @@ def _median(x: np.ndarray) -> float:
     return float(0.5 * (v[(n - 1) // 2] + v[n // 2]))
 
 
+#: the profile along the strip at an end is the mean of three lines: along the centreline and this
+#: fraction of the strip's thickness either side of it
+END_ACROSS = 0.25
+
+
 def find_ends(feature: np.ndarray, nodes: np.ndarray, level: float, search: float,
               step: float = 0.25, end_levels: tuple[float, float] | None = None,
-              clear: bool = False) -> tuple[float, ...]:
+              clear: bool = False, across: tuple[float, float] = (0.0, 0.0)) -> tuple[float, ...]:
     """How far each end of the line lies beyond the chain's end nodes, px.
 
     Samples along the tangent from a few px inside each end to ``search`` px
@@ -1357,14 +1398,15 @@ def find_ends(feature: np.ndarray, nodes: np.ndarray, level: float, search: floa
     el = end_levels[0] if end_levels is not None else np.nan
     er = end_levels[1] if end_levels is not None else np.nan
     nodes = np.ascontiguousarray(nodes, dtype=np.float64)
-    ext = _find_ends_kernel(feature, nodes, float(level), float(search), float(step), float(el), float(er))
+    ext = _find_ends_kernel(feature, nodes, float(level), float(search), float(step), float(el), float(er),
+                            float(across[0]), float(across[1]))
     if clear:
         return float(ext[0]), float(ext[1]), bool(ext[2]), bool(ext[3])
     return float(ext[0]), float(ext[1])
 
 
 @njit(cache=True)
-def _find_ends_kernel(feature, nodes, level, search, step, end_level_l, end_level_r):
+def _find_ends_kernel(feature, nodes, level, search, step, end_level_l, end_level_r, across_l, across_r):
     """Both ends' extensions (see :func:`find_ends`)."""
     n_u = int(np.ceil((search + 12.0) / step))
     u = -6.0 + np.arange(n_u) * step
@@ -1376,10 +1418,12 @@ def _find_ends_kernel(feature, nodes, level, search, step, end_level_l, end_leve
             ex, ey = nodes[0, 0], nodes[0, 1]
             tx, ty = nodes[0, 0] - nodes[1, 0], nodes[0, 1] - nodes[1, 1]
             end_lvl = end_level_l
+            across = across_l
         else:
             ex, ey = nodes[m - 1, 0], nodes[m - 1, 1]
             tx, ty = nodes[m - 1, 0] - nodes[m - 2, 0], nodes[m - 1, 1] - nodes[m - 2, 1]
             end_lvl = end_level_r
+            across = across_r
         nt = max(np.hypot(tx, ty), 1e-12)
         tx /= nt
         ty /= nt
@@ -1392,6 +1436,15 @@ def _find_ends_kernel(feature, nodes, level, search, step, end_level_l, end_leve
         local = np.median(vals[(u >= -6.0) & (u <= -2.5)])
         lvl_end = level if not np.isfinite(end_lvl) else min(level, end_lvl)
         clear = outside < 0.3 * level and local > 0.5 * lvl_end
+        if clear and across > 0.0 and lvl_end >= SPREAD_PEAK * level:
+            # an end standing clear, not spread by its motion: its profile is the mean of three lines
+            # across the strip
+            for j in range(n_u):
+                px, py = ex + tx * u[j], ey + ty * u[j]
+                vals[j] = (vals[j] + bilinear_at(feature, px - ty * across, py + tx * across, np.float32(0.0))
+                           + bilinear_at(feature, px + ty * across, py - tx * across, np.float32(0.0))) / 3.0
+            outside = np.median(vals[u > search + 3])
+            local = np.median(vals[(u >= -6.0) & (u <= -2.5)])
         res[2 + k] = 1.0 if clear else 0.0
         lvl = local if clear else lvl_end
         mid = 0.5 * (lvl + outside)
@@ -1693,6 +1746,11 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         if smooth > 0:
             delta = _weighted_smooth(delta, w, _gauss_kernel(smooth))
         nodes = nodes + delta[:, None] * q
+        if wet is not None and not okn.all():
+            # a short gap under the drop (the dry arms' hidden stretches are bridge_hidden's)
+            nodes = bridge_gaps(nodes, (w0 > 0) | (s_nodes < wet[0]) | (s_nodes > wet[1]),
+                                int(np.ceil(GAP_THICKNESSES * thickness / spacing)),
+                                max(2, int(np.ceil(GAP_SPAN_THICKNESSES * thickness / spacing))))
         k_back = max(2, int(np.ceil(FOLD_BACK_SPAN * thickness / spacing)))
         back = doubling_back(nodes, k_back)
         if back.any():
@@ -1742,10 +1800,26 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             nodes = _tips_on_axis(nodes, touch_axis, tip, nfit)
         if floor is not None:
             nodes[:, 1] = np.minimum(nodes[:, 1], floor[0] * nodes[:, 0] + floor[1])
+        hl, hr = tip_hooks(nodes, k_back)
+        if hl and not in_view(nodes[:hl + 1], feature.shape).all():
+            hl = 0
+        if hr and not in_view(nodes[m - hr - 1:], feature.shape).all():
+            hr = 0
+        if hl or hr:
+            # a tip turning back on the arm (see tip_hooks): cut off, the ends' search restores it
+            nodes = resample(nodes[hl:m - hr], m)
+            measured = np.concatenate([np.zeros(hl, bool), measured[hl:m - hr], np.zeros(hr, bool)])
+            cut_back = True
         for _chase in range(3):
             # an end that moved by the whole search range is chased further
+            # an end resting on the support: its profile averaged across the strip (see END_ACROSS)
+            across = (0.0, 0.0)
+            if floor is not None:
+                lift = floor[0] * nodes[:, 0] + floor[1] - nodes[:, 1]
+                across = tuple(END_ACROSS * thickness if np.all(np.abs(lift[sl]) < FLOOR_SNAP_PX + 0.5) else 0.0
+                               for sl in (slice(0, tip + 1), slice(m - tip - 1, m)))
             el, er, clear_l, clear_r = find_ends(feature, nodes, state.level, search, end_levels=end_levels,
-                                                 clear=True)
+                                                 clear=True, across=across)
             el, er = clamp(float(el), -search, search), clamp(float(er), -search, search)
             if wet is not None:
                 # an end hidden in the drop's silhouette has no end of its own to find (it is carried);
@@ -2086,6 +2160,60 @@ def bridge_hidden(nodes: np.ndarray, observed: np.ndarray, dry: np.ndarray, span
             continue
         sl = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
         w = np.linspace(0.0, sl[-1], b - a + 1)[1:-1]
+        out[a + 1:b, 0] = np.interp(w, sl, pts[:, 0])
+        out[a + 1:b, 1] = np.interp(w, sl, pts[:, 1])
+    return out
+
+
+#: an interior run of unobserved nodes at most this many thicknesses long is bridged by a smooth
+#: curve (see bridge_gaps) ...
+GAP_THICKNESSES = 2.0
+#: ... between this many thicknesses of observed nodes on either side (their axes the tangents)
+GAP_SPAN_THICKNESSES = 1.0
+
+
+def bridge_gaps(nodes: np.ndarray, observed: np.ndarray, max_run: int, span: int) -> np.ndarray:
+    """Short interior runs of unobserved nodes put on a smooth curve between their neighbours.
+
+    Used in the wet zone (``observed`` true elsewhere): a dry arm's hidden
+    stretches are :func:`bridge_hidden`'s.
+
+    The displacement interpolated between observed neighbours keeps an
+    unobserved node's offset from its prediction, so a kink in the prediction
+    is kept as well, frame after frame (an open fold's lift-off under the
+    drop, defocus 1.5 px: three nodes without an edge held 1.5-2.4 px above
+    the strip for five frames).  A run of at most ``max_run`` unobserved nodes
+    with ``span`` observed ones on each side is put on the cubic Hermite curve
+    between the observed nodes next to it, with the tangents of the observed
+    nodes beyond (principal axes; magnitudes the chord's length), at equal
+    arc length along it.  Over a few thicknesses an elastic strip bends
+    smoothly.
+    """
+    m = nodes.shape[0]
+    out = nodes
+    for i, j in true_runs(~observed):
+        a, b = i - 1, j
+        if j - i > max_run or a - span + 1 < 0 or b + span > m:
+            continue
+        left, right = np.arange(a - span + 1, a + 1), np.arange(b, b + span)
+        if not (observed[left].all() and observed[right].all()):
+            continue
+        chord = nodes[b] - nodes[a]
+        c = float(np.hypot(*chord))
+        if c < 1e-9:
+            continue
+        tang = []
+        for sel in (left, right):
+            d = principal_axis(nodes[sel])
+            tang.append(d * np.sign(np.dot(d, chord) or 1.0))
+        u = np.linspace(0.0, 1.0, 8 * (b - a) + 1)[:, None]
+        h00, h10 = 2 * u ** 3 - 3 * u ** 2 + 1, u ** 3 - 2 * u ** 2 + u
+        h01, h11 = -2 * u ** 3 + 3 * u ** 2, u ** 3 - u ** 2
+        pts = h00 * nodes[a] + h10 * (c * tang[0]) + h01 * nodes[b] + h11 * (c * tang[1])
+        sl = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+        w = np.linspace(0.0, sl[-1], b - a + 1)[1:-1]
+        if out is nodes:
+            out = nodes.copy()
         out[a + 1:b, 0] = np.interp(w, sl, pts[:, 0])
         out[a + 1:b, 1] = np.interp(w, sl, pts[:, 1])
     return out

@@ -933,6 +933,8 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
     R_mm = R_px * mm_per_px
     weber = liquid_density_kg_m3 * U ** 2 * (R_mm / 1000.0) / surface_tension_n_m
 
+    x00, y00 = _rest_origin(strip_nodes, first, t_imp, rest.nodes)
+
     # ---------------------------------------------------------------- tables
     times = np.arange(n) / fps
     out_rows = []
@@ -1061,6 +1063,48 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
     return TrackResult(summary=summary, frames=frames_df, centerline=centerline_df)
 
 
+#: the origin is averaged over the frames before impact whose left end lies within this many px of
+#: their median (the strip at rest), where they are half of them or more, the first frame among them
+ORIGIN_REST_PX = 1.0
+#: ... the frames ending this many frames before the impact instant (the drop's shadow and the
+#: first touch leave the ends where they were, but a strip lifted by the landing drop does not)
+ORIGIN_BEFORE_IMPACT = 1.0
+
+
+def _rest_origin(strip_nodes: list, first: int, t_imp: float, rest: np.ndarray) -> tuple[float, float]:
+    """The strip's left end in the first frame, px, along the strip averaged over the frames at rest.
+
+    The origin of every output coordinate is the left end in the first
+    frame.  Across the strip, the line fitted to the whole strip at rest
+    (``rest``, the first frame's) fixes it well; along the strip only the
+    end itself shows where it lies, and one frame's end carries that frame's
+    noise into every frame's coordinates (front light with noise 4 %: the
+    first frame's end 0.34 px out along the strip, and the whole centreline
+    0.34 px off in every frame).  Before impact the strip lies at rest, so
+    its left end is the same point in every frame up to the impact: the
+    first frame's end is moved along the strip by the mean of the ends' offsets
+    along it over the frames whose ends lie together (within
+    ``ORIGIN_REST_PX`` of their median).  Where those are fewer than half
+    the frames, or the first frame's end is not among them (the strip moving
+    before impact), the first frame's end is kept.
+    """
+    end = (float(rest[0, 0]), float(rest[0, 1]))
+    last = int(np.floor(t_imp - ORIGIN_BEFORE_IMPACT))
+    idx = [i for i in range(first, min(last, len(strip_nodes) - 1) + 1) if strip_nodes[i] is not None]
+    if len(idx) < 3 or idx[0] != first:
+        return end
+    ends = np.array([strip_nodes[i][0] for i in idx])
+    med = np.median(ends, axis=0)
+    dev = np.hypot(*(ends - med).T)
+    keep = dev <= ORIGIN_REST_PX
+    if not keep[0] or keep.sum() < max(3, 0.5 * keep.size):
+        return end
+    t = rest[-1] - rest[0]
+    t = t / np.hypot(*t)
+    along = float(np.mean((ends[keep] - rest[0]) @ t))
+    return end[0] + along * float(t[0]), end[1] + along * float(t[1])
+
+
 def _track_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None, s: TrackSettings,
                  wet, floor, noise, drop_hides: bool = False) -> StripState:
     """The strip in a new frame (:func:`_follow_strip`), a lost dry end searched for afresh.
@@ -1131,7 +1175,11 @@ def _follow_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | Non
     step's when it sees more of the strip (fraction of nodes with an edge,
     by more than 0.01), its length is within 1 % of the rest length or
     nearer it than the smaller step's (a held length, an end lost, counting
-    as 3 % off: :func:`_length_error`) and it hides at most one node.
+    as 3 % off: :func:`_length_error`) and it hides at most one node; also
+    when it sees nearly as much (within 0.01) with its length so kept while
+    the smaller step's was held (a fast wrapping arm blurred by its motion,
+    defocus 1.5 px with exposure 0.8: the small step's tip 6.8 px short, the
+    whole chain slid along itself, for two frames).
     """
     def run(cap):
         pred = state
@@ -1163,6 +1211,8 @@ def _follow_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | Non
     if off_alt != off_new:
         return alt if off_alt < off_new else new
     len_ok = abs(alt.length / ref - 1.0) <= max(0.01, _length_error(new, ref))
+    if new.held and not alt.held and len_ok and alt.observed >= new.observed - 0.01:
+        return alt   # the small step lost an end (its length held), the larger one kept it, seeing as much
     return alt if len_ok and alt.observed > new.observed + 0.01 else new
 
 
