@@ -44,3 +44,28 @@ def test_running_median_cuts_the_window_at_the_ends(k, half):
     d = np.round(rng.random(k) * 10, 1)            # rounded: ties
     want = np.array([np.median(d[max(0, j - half):j + half + 1]) for j in range(k)])
     assert np.array_equal(_running_median(d, half), want)
+
+
+def test_first_maximum_of_a_jittering_spreading_is_less_biased_up():
+    """Delta(t) rising to a plateau (a wrap's contact lines slowing to a stop at the wet zone's ends) or
+    to a rounded peak (a flat strip's lines receding), with contact-line jitter of 1 px: the mean of
+    the two largest raw values near the smoothed peak is biased up by 0.8-0.9 px (the largest of a few
+    noisy values); the parabola fitted to the raw values within 3 frames of it (capped at that mean) by
+    under 0.55 px, at least 0.3 px less, with no more scatter (200 draws each)."""
+    from pipeline.track.tracker import _first_maximum
+    t = np.arange(40, dtype=float)
+    shapes = {"plateau": 220.0 * (1.0 - np.exp(-np.maximum(t - 3.0, 0.0) / 4.0)),
+              "peak": 90.0 - 0.02 * (t - 22.0) ** 2}
+    rng = np.random.default_rng(2)
+    for name, true in shapes.items():
+        err, top2 = [], []
+        for _ in range(200):
+            d = true + rng.normal(0.0, 1.0, t.size)
+            k, v = _first_maximum(d, 5)
+            err.append(v - true.max())
+            near = np.sort(d[max(0, k - 2):k + 3])[::-1]
+            top2.append(near[:2].mean() - true.max())
+        err, top2 = np.array(err), np.array(top2)
+        assert 0.7 < top2.mean(), (name, top2.mean())
+        assert abs(err.mean()) < 0.55 and err.mean() < top2.mean() - 0.3, (name, err.mean(), top2.mean())
+        assert err.std() < top2.std() + 0.05, (name, err.std(), top2.std())

@@ -1251,6 +1251,11 @@ def _running_median(d: np.ndarray, half: int) -> np.ndarray:
     return np.nanmedian(np.lib.stride_tricks.sliding_window_view(pad, 2 * half + 1), axis=1)
 
 
+#: the value of Delta's first maximum: the parabola fitted to the raw values within this many frames
+#: of the smoothed peak
+PEAK_FIT_HALF = 3
+
+
 def _first_maximum(delta: np.ndarray, window: int) -> tuple[int, float]:
     """First local maximum of the spreading Delta(t) (the fast inertial phase).
 
@@ -1278,6 +1283,19 @@ def _first_maximum(delta: np.ndarray, window: int) -> tuple[int, float]:
             break
     near = np.sort(d[max(0, jpk - 2):jpk + 3])[::-1]
     value = float(near[:2].mean()) if near.size >= 2 else float(d[jpk])
+    lo, hi = max(0, jpk - PEAK_FIT_HALF), min(k, jpk + PEAK_FIT_HALF + 1)
+    if hi - lo >= 5:
+        # the parabola through the raw values about the peak: its largest value in the window (the
+        # largest raw values are biased up by the contact lines' jitter, by about their scatter)
+        t = idx[lo:hi].astype(float) - idx[jpk]
+        c2, c1, c0 = np.polyfit(t, d[lo:hi], 2)
+        cand = [t[0], t[-1]]
+        if c2 < 0 and t[0] < -0.5 * c1 / c2 < t[-1]:
+            cand.append(-0.5 * c1 / c2)
+        # never above the mean of the two largest raw values near the peak: a parabola through a fast
+        # rise that stops (a drop spreading over 2-3 frames, then still) overshoots it (the demo's
+        # Delta_max +4 %; capped at the largest raw value, +0.01 to +0.34 %)
+        value = min(float(max(np.polyval([c2, c1, c0], cand))), value)
     jraw = max(0, jpk - 2) + int(np.argmax(d[max(0, jpk - 2):jpk + 3]))
     return int(idx[jraw]), value
 
