@@ -2143,13 +2143,10 @@ def bridge_hidden(nodes: np.ndarray, observed: np.ndarray, dry: np.ndarray, span
             if not dry[sel].all():
                 tangents.append(None)
                 continue
-            d = principal_axis(nodes[sel])
-            tangents.append(d * np.sign(np.dot(d, chord) or 1.0))
+            tangents.append(_axis_along(nodes[sel], chord))
         u = np.linspace(0.0, 1.0, 8 * (b - a) + 1)[:, None]
         if tangents[0] is not None and tangents[1] is not None:
-            h00, h10 = 2 * u ** 3 - 3 * u ** 2 + 1, u ** 3 - 2 * u ** 2 + u
-            h01, h11 = -2 * u ** 3 + 3 * u ** 2, u ** 3 - u ** 2
-            pts = h00 * nodes[a] + h10 * (c * tangents[0]) + h01 * nodes[b] + h11 * (c * tangents[1])
+            pts = _hermite_curve(nodes[a], tangents[0], nodes[b], tangents[1], u.size)
         elif tangents[0] is not None or tangents[1] is not None:
             if tangents[0] is not None:
                 ctrl = nodes[a] + tangents[0] * max(0.0, float(np.dot(chord, tangents[0]))) * 0.5
@@ -2158,11 +2155,33 @@ def bridge_hidden(nodes: np.ndarray, observed: np.ndarray, dry: np.ndarray, span
             pts = (1 - u) ** 2 * nodes[a] + 2 * u * (1 - u) * ctrl + u ** 2 * nodes[b]
         else:
             continue
-        sl = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
-        w = np.linspace(0.0, sl[-1], b - a + 1)[1:-1]
-        out[a + 1:b, 0] = np.interp(w, sl, pts[:, 0])
-        out[a + 1:b, 1] = np.interp(w, sl, pts[:, 1])
+        _place_on_curve(out, a, b, pts)
     return out
+
+
+def _axis_along(p: np.ndarray, chord: np.ndarray) -> np.ndarray:
+    """Unit direction of the points' principal axis, turned to run along ``chord``."""
+    d = principal_axis(p)
+    return d * np.sign(np.dot(d, chord) or 1.0)
+
+
+def _hermite_curve(p0: np.ndarray, t0: np.ndarray, p1: np.ndarray, t1: np.ndarray, n: int) -> np.ndarray:
+    """``n`` points along the cubic Hermite curve from ``p0`` to ``p1`` with the unit tangents ``t0``,
+    ``t1`` scaled by the chord's length."""
+    c = float(np.hypot(*(p1 - p0)))
+    u = np.linspace(0.0, 1.0, n)[:, None]
+    h00, h10 = 2 * u ** 3 - 3 * u ** 2 + 1, u ** 3 - 2 * u ** 2 + u
+    h01, h11 = -2 * u ** 3 + 3 * u ** 2, u ** 3 - u ** 2
+    return h00 * p0 + h10 * (c * t0) + h01 * p1 + h11 * (c * t1)
+
+
+def _place_on_curve(out: np.ndarray, a: int, b: int, pts: np.ndarray) -> None:
+    """Nodes ``a + 1 .. b - 1`` of ``out`` put at equal arc length along the polyline ``pts`` (which runs
+    from node ``a`` to node ``b``)."""
+    sl = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+    w = np.linspace(0.0, sl[-1], b - a + 1)[1:-1]
+    out[a + 1:b, 0] = np.interp(w, sl, pts[:, 0])
+    out[a + 1:b, 1] = np.interp(w, sl, pts[:, 1])
 
 
 #: an interior run of unobserved nodes at most this many thicknesses long is bridged by a smooth
@@ -2199,23 +2218,12 @@ def bridge_gaps(nodes: np.ndarray, observed: np.ndarray, max_run: int, span: int
         if not (observed[left].all() and observed[right].all()):
             continue
         chord = nodes[b] - nodes[a]
-        c = float(np.hypot(*chord))
-        if c < 1e-9:
+        if float(np.hypot(*chord)) < 1e-9:
             continue
-        tang = []
-        for sel in (left, right):
-            d = principal_axis(nodes[sel])
-            tang.append(d * np.sign(np.dot(d, chord) or 1.0))
-        u = np.linspace(0.0, 1.0, 8 * (b - a) + 1)[:, None]
-        h00, h10 = 2 * u ** 3 - 3 * u ** 2 + 1, u ** 3 - 2 * u ** 2 + u
-        h01, h11 = -2 * u ** 3 + 3 * u ** 2, u ** 3 - u ** 2
-        pts = h00 * nodes[a] + h10 * (c * tang[0]) + h01 * nodes[b] + h11 * (c * tang[1])
-        sl = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
-        w = np.linspace(0.0, sl[-1], b - a + 1)[1:-1]
+        tang = [_axis_along(nodes[sel], chord) for sel in (left, right)]
         if out is nodes:
             out = nodes.copy()
-        out[a + 1:b, 0] = np.interp(w, sl, pts[:, 0])
-        out[a + 1:b, 1] = np.interp(w, sl, pts[:, 1])
+        _place_on_curve(out, a, b, _hermite_curve(nodes[a], tang[0], nodes[b], tang[1], 8 * (b - a) + 1))
     return out
 
 
