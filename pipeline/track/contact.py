@@ -318,6 +318,11 @@ def circle_face_crossings(circle: tuple[float, float, float], nodes: np.ndarray,
     return sl, sr
 
 
+def _per_side(limit) -> tuple[float, float]:
+    """A jump limit for both sides, or one per side, as (left, right)."""
+    return (limit, limit) if np.isscalar(limit) else (limit[0], limit[1])
+
+
 def hold_jumps(new: tuple[float, float], prev: tuple[float, float], max_jump: float,
                velocity: tuple[float, float] | None = None) -> tuple[float, float]:
     """Contact lines with implausible one-frame moves held at their predicted place.
@@ -339,7 +344,7 @@ def hold_jumps(new: tuple[float, float], prev: tuple[float, float], max_jump: fl
     (s_left, s_right), px
     """
     v = (0.0, 0.0) if velocity is None else velocity
-    lim = (max_jump, max_jump) if np.isscalar(max_jump) else max_jump
+    lim = _per_side(max_jump)
     out = []
     for k in range(2):
         pred = float(prev[k]) + float(v[k])
@@ -623,7 +628,7 @@ class ContactHold:
         v = (0.0, 0.0) if velocity is None else velocity
         v = tuple(0.0 if self.held[k] else v[k] for k in range(2))
         held = hold_jumps(raw, prev, max_jump, v)
-        lim = (max_jump, max_jump) if np.isscalar(max_jump) else max_jump
+        lim = _per_side(max_jump)
         out = list(held)
         released = False
         for k in range(2):

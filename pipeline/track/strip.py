@@ -1811,8 +1811,8 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             measured = np.concatenate([np.zeros(hl, bool), measured[hl:m - hr], np.zeros(hr, bool)])
             cut_back = True
         for _chase in range(3):
-            # an end that moved by the whole search range is chased further
-            # an end resting on the support: its profile averaged across the strip (see END_ACROSS)
+            # an end that moved by the whole search range is chased further.  An end resting on the
+            # support: its profile averaged across the strip (see END_ACROSS)
             across = (0.0, 0.0)
             if floor is not None:
                 lift = floor[0] * nodes[:, 0] + floor[1] - nodes[:, 1]

@@ -1281,7 +1281,9 @@ def _first_maximum(delta: np.ndarray, window: int) -> tuple[int, float]:
                 continue
             jpk = j
             break
-    near = np.sort(d[max(0, jpk - 2):jpk + 3])[::-1]
+    w_lo = max(0, jpk - 2)
+    win = d[w_lo:jpk + 3]
+    near = np.sort(win)[::-1]
     value = float(near[:2].mean()) if near.size >= 2 else float(d[jpk])
     lo, hi = max(0, jpk - PEAK_FIT_HALF), min(k, jpk + PEAK_FIT_HALF + 1)
     if hi - lo >= 5:
@@ -1296,8 +1298,7 @@ def _first_maximum(delta: np.ndarray, window: int) -> tuple[int, float]:
         # rise that stops (a drop spreading over 2-3 frames, then still) overshoots it (the demo's
         # Delta_max +4 %; capped at the largest raw value, +0.01 to +0.34 %)
         value = min(float(max(np.polyval([c2, c1, c0], cand))), value)
-    jraw = max(0, jpk - 2) + int(np.argmax(d[max(0, jpk - 2):jpk + 3]))
-    return int(idx[jraw]), value
+    return int(idx[w_lo + int(np.argmax(win))]), value
 
 
 def _liquid_centroid(wet: np.ndarray, circle: tuple | None,
