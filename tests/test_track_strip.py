@@ -789,3 +789,35 @@ def test_fast_arm_keeps_the_larger_step_where_the_small_one_lost_an_end(monkeypa
     monkeypatch.setattr(T, "update_strip", fake)
     new = T._follow_strip(F, state, prev, s, wet=None, floor=None, noise=0.01)
     assert not new.held and np.max(np.hypot(*(new.nodes - line).T)) > 0.5 * s.search_px
+
+
+def _strip_before_a_sliver(bulge: float = 4.5, body: float = 0.6) -> np.ndarray:
+    """Feature map of a vertical strip (level 1, 4 px, centre x = 100) in front of a grey body (the
+    front-lit drop) that bulges ``bulge`` px past the strip's right edge over rows 60-140, then the
+    background (0); rendered 4x finer and blurred (sigma 0.8 px)."""
+    sub = 4
+    ys, xs = (np.mgrid[0:200 * sub, 0:200 * sub] + 0.5) / sub - 0.5
+    f = np.zeros(xs.shape)
+    f[(xs < 102 + bulge) & (ys > 60) & (ys < 140)] = body
+    f[(np.abs(xs - 100) < 2) & (ys > 20) & (ys < 180)] = 1.0
+    return gaussian_filter(f.reshape(200, sub, 200, sub).mean(axis=(1, 3)), 0.8).astype(np.float32)
+
+
+@pytest.mark.parametrize("off", [1.0, 2.0])
+def test_strip_in_front_of_a_sliver_of_the_drop_keeps_to_its_own_edges(off, monkeypatch):
+    """A front-lit arm lying along the drop's outline where the drop bulges 4.5 px past it: the level
+    2.5-5 px beyond its outer edge is the background, so the half-way crossing on that side falls on
+    the sliver's outer edge and the pair comes out 6-7 px wide (h = 4).  Predicted 1-2 px towards the
+    sliver, the chain stays on the strip (its edges taken again against the body's level, sliver_pair)
+    within 0.3 px; without that it walks out onto the sliver (3-4 px off)."""
+    import pipeline.track.strip as S
+    f = _strip_before_a_sliver()
+    y = np.linspace(22, 178, 79)
+    state = StripState(nodes=np.column_stack([np.full_like(y, 100 + off), y]), thickness=4.0, level=1.0,
+                       length=156.0)
+    mid = (y > 70) & (y < 130)
+    r = update_strip(f, state, 3.0)
+    assert np.abs(r.nodes[mid, 0] - 100).max() < 0.3
+    monkeypatch.setattr(S, "SLIVER_LEVEL", -1.0)     # never a shelf
+    r = update_strip(f, state, 3.0)
+    assert np.abs(r.nodes[mid, 0] - 100).max() > 2.5

@@ -433,6 +433,58 @@ def spread_width(thickness: float, level: float, peak: np.ndarray) -> np.ndarray
     return thickness * np.maximum(1.0, r - (1.0 / SPREAD_PEAK - 1.0))
 
 
+#: a strip seen too wide, with the level beyond one edge below this fraction of the strip's level
+#: and above the background beyond the other, has its edges taken again against that level: a
+#: sliver of the front-lit drop beside it (see :func:`sliver_pair`)
+SLIVER_LEVEL = 0.8
+
+
+def sliver_pair(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray, top: np.ndarray, bot: np.ndarray,
+                shelf: np.ndarray, step: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """Edges of a strip seen too wide, taken against the level on its lighter side.
+
+    A front-lit strip lying in front of the drop, its arm along the drop's
+    outline where the drop bulges past it by a few px: on one side the drop's
+    grey body, on the other a sliver of the same body a few px wide, then the
+    background.  The half-way crossing of the level beyond each edge (the
+    background, measured 2.5-5 px past the expected edge) falls on the sliver's
+    outer edge on that side, so the pair comes out too wide and neither lone
+    edge can be told from the outline.  Both edges are then searched again,
+    outward from the profile's peak between them, at the half-way between the
+    strip's peak and ``shelf`` (the lighter side's level): the strip's own
+    edges against the drop's body on both sides.
+
+    Parameters
+    ----------
+    feature : ndarray, shape (H, W)
+    nodes, normals : ndarray, shape (n, 2)
+    top, bot : ndarray, shape (n,)
+        The first edges' offsets along the normals (px), the pair too wide.
+    shelf : ndarray, shape (n,)
+        The level beyond the edge on the lighter side (the drop's body; feature units).
+
+    Returns
+    -------
+    top, bot : ndarray, shape (n,); NaN where an edge is not crossed within the first pair.
+    """
+    n = nodes.shape[0]
+    if n == 0:
+        return np.empty(0), np.empty(0)
+    lo, hi = float(np.min(bot)) - 1.0, float(np.max(top)) + 1.0
+    u = np.arange(np.floor(lo / step), np.ceil(hi / step) + 1) * step
+    prof = _normal_profiles(feature, np.ascontiguousarray(nodes, dtype=np.float64),
+                            np.ascontiguousarray(normals, dtype=np.float64), u).astype(np.float64)
+    inside = (u[None, :] >= bot[:, None]) & (u[None, :] <= top[:, None])
+    j_pk = np.argmax(np.where(inside, prof, -np.inf), axis=1)
+    pk = prof[np.arange(n), j_pk]
+    mid = 0.5 * (pk + shelf)
+    j_top = np.clip(np.ceil((top - u[0]) / step).astype(int) + 1, 0, u.size - 1)
+    j_bot = np.clip(np.floor((bot - u[0]) / step).astype(int) - 1, 0, u.size - 1)
+    t = _first_crossing(prof, j_pk, mid, 1, j_top)
+    b = _first_crossing(prof, j_pk, mid, -1, j_bot)
+    return u[0] + t * step, u[0] + b * step
+
+
 def ridge_inside(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray, half: float, sign: np.ndarray,
                  noise: float, reach: float = 2.0, step: float = 0.5) -> np.ndarray:
     """Centre of the strip where it lies inside the drop's silhouette (no clean edge).
@@ -1537,7 +1589,9 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         The drop's body is about as dark as the strip (backlit): an arm in
         front of its silhouette cannot be seen, and a few nodes with an edge
         amid a hidden dry stretch are bridged over (:func:`bridge_hidden`,
-        ``islands``).
+        ``islands``).  False (the drop lighter than the strip: front light),
+        a pair of edges too wide with the drop's grey body beyond one of them
+        is measured again against that body's level (:func:`sliver_pair`).
 
     Returns
     -------
@@ -1576,6 +1630,20 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
                 half = 0.5 * thickness
                 thickness_clean = True
         w_exp = spread_width(2 * half, state.level, peak)
+        tol = np.maximum(1.0, 0.35 * w_exp)
+        # a pair too wide with the drop's grey body beyond one edge and the background beyond the
+        # other, where the drop is lighter than the strip (front light): the strip in front of a
+        # sliver of the drop bulging past it; both edges taken again against the body's level (see
+        # sliver_pair).  Not where the drop is as dark as the strip (backlit): there a too-wide pair
+        # is the strip with the drop's dark rim beside it
+        lighter, darker = np.maximum(o_t, o_b), np.minimum(o_t, o_b)
+        sh = np.flatnonzero(np.isfinite(width) & (width - w_exp >= tol) & unspread & (not drop_hides)
+                            & (lighter < SLIVER_LEVEL * state.level) & (lighter - darker > 0.3 * state.level))
+        if sh.size:
+            t2, b2 = sliver_pair(feature, nodes[sh], q[sh], top[sh], bot[sh], lighter[sh])
+            ok2 = np.abs(t2 - b2 - w_exp[sh]) < tol[sh]
+            top[sh[ok2]], bot[sh[ok2]] = t2[ok2], b2[ok2]
+            width = top - bot
         both = np.isfinite(top) & np.isfinite(bot) & (np.abs(width - w_exp) < np.maximum(1.0, 0.35 * w_exp))
         # the strip's level next to each end (lowered where the arm's motion spreads it), measured
         # across it clear of the tip (whose normals cross the end)
