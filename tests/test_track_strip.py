@@ -821,3 +821,29 @@ def test_strip_in_front_of_a_sliver_of_the_drop_keeps_to_its_own_edges(off, monk
     monkeypatch.setattr(S, "SLIVER_LEVEL", -1.0)     # never a shelf
     r = update_strip(f, state, 3.0)
     assert np.abs(r.nodes[mid, 0] - 100).max() > 2.5
+
+
+def test_bridge_from_a_free_tip_takes_the_axis_of_the_whole_seen_tip(monkeypatch):
+    """An arm hidden over 90 px in front of the drop between its seen tip (40 px of nodes with 0.1 px
+    of noise) and the wet zone: the parabola's tangent is the axis of up to three spans of the seen
+    tip's nodes (a free end carries no bending moment: straight there).  Over 40 noise draws the
+    bridge's worst node is off the arm's line by half as much or less than with one span's axis
+    (0.12 against 0.31 px in the mean, 0.24 against 0.78 px at worst), and within 0.35 px in every
+    draw."""
+    import pipeline.track.strip as S
+    truth = _arm(m=101)
+    n = np.array([np.sin(0.3), np.cos(0.3)])
+    rng = np.random.default_rng(5)
+    observed = np.ones(len(truth), bool)
+    observed[21:66] = False
+    dry = np.arange(len(truth)) < 70
+    worst = {1: [], 3: []}
+    for _ in range(40):
+        nodes = truth + rng.normal(0.0, 0.1, len(truth))[:, None] * n
+        nodes[21:66] = truth[21:66] + 2.0 * n          # the hidden stretch where the prediction left it
+        for spans in (1, 3):
+            monkeypatch.setattr(S, "TANGENT_SPANS", spans)
+            out = bridge_hidden(nodes, observed, dry, span=6)
+            worst[spans].append(np.max(np.abs((out[21:66] - truth[21:66]) @ n)))
+    assert np.mean(worst[3]) < 0.5 * np.mean(worst[1])
+    assert np.max(worst[3]) < 0.35

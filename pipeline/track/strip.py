@@ -2095,6 +2095,8 @@ TOUCH_MARGIN_PX = 4.0
 BRIDGE_MIN_NODES = 4
 #: observed nodes this few between hidden dry nodes on both sides are bridged over (see bridge_hidden)
 BRIDGE_ISLAND_NODES = 2
+#: ... the bridge's tangent the axis of up to this many spans of observed dry nodes beyond it
+TANGENT_SPANS = 3
 
 
 def self_touching(nodes: np.ndarray, thickness: float, margin: float = TOUCH_MARGIN_PX) -> np.ndarray:
@@ -2206,12 +2208,19 @@ def bridge_hidden(nodes: np.ndarray, observed: np.ndarray, dry: np.ndarray, span
         c = float(np.hypot(*chord))
         if c < 1e-9:
             continue
-        tangents = []
-        for sel in (left, right):
-            if not dry[sel].all():
-                tangents.append(None)
-                continue
-            tangents.append(_axis_along(nodes[sel], chord))
+        tangents = [_axis_along(nodes[sel], chord) if dry[sel].all() else None for sel in (left, right)]
+        if (tangents[0] is None) != (tangents[1] is None):
+            # one side the wet zone: the other runs to the arm's free tip, where the bending moment
+            # vanishes and the arm straightens: its tangent is the axis of up to TANGENT_SPANS spans of
+            # observed dry nodes there (one span's axis tilted the bridge of an arm hidden over 90 px
+            # in front of the drop by its nodes' noise, 1 px in the middle)
+            d = -1 if tangents[0] is not None else 1
+            e = a - span + 1 if d < 0 else b + span - 1
+            while 0 <= e + d < m and abs(e + d - (a if d < 0 else b)) < TANGENT_SPANS * span \
+                    and observed[e + d] and dry[e + d]:
+                e += d
+            ext = np.arange(e, a + 1) if d < 0 else np.arange(b, e + 1)
+            tangents[0 if d < 0 else 1] = _axis_along(nodes[ext], chord)
         u = np.linspace(0.0, 1.0, 8 * (b - a) + 1)[:, None]
         if tangents[0] is not None and tangents[1] is not None:
             pts = _hermite_curve(nodes[a], tangents[0], nodes[b], tangents[1], u.size)
