@@ -847,3 +847,36 @@ def test_bridge_from_a_free_tip_takes_the_axis_of_the_whole_seen_tip(monkeypatch
             worst[spans].append(np.max(np.abs((out[21:66] - truth[21:66]) @ n)))
     assert np.mean(worst[3]) < 0.5 * np.mean(worst[1])
     assert np.max(worst[3]) < 0.35
+
+
+def _strip_over_a_gap(gap: float, sigma: float, yc: float = 100.0, h: float = 4.0) -> tuple[np.ndarray, float]:
+    """Feature map of a horizontal strip (level 1, h px, centre row ``yc``) lifted ``gap`` px off a
+    dark support (level 0.8) with the background (0) between; 4x finer, blurred by ``sigma``.  Also
+    the rest line (the centre row of the strip lying on the support)."""
+    sub = 4
+    ys, xs = (np.mgrid[0:200 * sub, 0:300 * sub] + 0.5) / sub - 0.5
+    f = np.zeros(xs.shape)
+    f[ys > yc + h / 2 + gap] = 0.8
+    f[(np.abs(ys - yc) < h / 2) & (xs > 50) & (xs < 250)] = 1.0
+    f = gaussian_filter(f.reshape(200, sub, 300, sub).mean(axis=(1, 3)), sigma).astype(np.float32)
+    return f, yc + h + gap
+
+
+@pytest.mark.parametrize("gap, sigma", [(1.0, 0.8), (2.0, 0.8), (3.0, 0.8), (1.0, 1.5), (3.0, 1.5)])
+def test_pair_just_above_the_support_over_a_gap(gap, sigma):
+    """A strip lifted 1-3 px off a dark support, blurred by 0.8-1.5 px: the level beyond its lower
+    edge, 2.5-5 px out, lies on the support, so the pair's midpoint comes out 0.3-0.6 px high; with
+    the gap seen under it (pair_over_gap: the crossing into a resolved gap, else the upper edge alone)
+    the centre is within 0.1 px.  (A gap of 0.5 px does not show under this blur: its bias stays.)"""
+    from pipeline.track.strip import edges_along_normals, pair_over_gap, tangents_normals
+    f, rest = _strip_over_a_gap(gap, sigma)
+    x = np.linspace(80, 220, 71)
+    nodes = np.column_stack([x, np.full_like(x, 100.3)])
+    _, q = tangents_normals(nodes)
+    top, bot, _, _, _ = edges_along_normals(f, nodes, q, 2.0, 1.0, 3.0, spread=True)
+    plain = np.median(100.3 - 0.5 * (top + bot)) - 100.0
+    fin = np.isfinite(top) & np.isfinite(bot)
+    bot2 = pair_over_gap(f, nodes, q, top, bot, fin, np.full_like(x, rest), 2.0, 1.0, 0.01)
+    centre = np.where(np.isfinite(bot2), 0.5 * (top + bot2), top - 2.0)
+    assert fin.mean() > 0.9 and plain < -0.3          # (y down: high is negative)
+    assert np.all(np.abs(100.3 - centre[fin] - 100.0) < 0.1)

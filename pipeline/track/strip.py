@@ -1644,6 +1644,13 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             ok2 = np.abs(t2 - b2 - w_exp[sh]) < tol[sh]
             top[sh[ok2]], bot[sh[ok2]] = t2[ok2], b2[ok2]
             width = top - bot
+        if floor is not None:
+            # a pair just above a dark support with a gap showing under it (see pair_over_gap)
+            bot = pair_over_gap(feature, nodes, q, top, bot,
+                                np.isfinite(width) & (np.abs(width - w_exp) < tol) & (o_b >= 0.5 * state.level)
+                                & (o_t < 0.15 * state.level),
+                                floor[0] * nodes[:, 0] + floor[1], half, state.level, noise)
+            width = top - bot
         both = np.isfinite(top) & np.isfinite(bot) & (np.abs(width - w_exp) < np.maximum(1.0, 0.35 * w_exp))
         # the strip's level next to each end (lowered where the arm's motion spreads it), measured
         # across it clear of the tip (whose normals cross the end)
@@ -2008,11 +2015,49 @@ def wedge_edges(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray, sin
     thr = max(0.1 * level, 4.0 * (noise or 0.0))
     edge = _wedge_kernel(feature, np.ascontiguousarray(c[idx]), np.ascontiguousarray(normals[idx]),
                          np.ascontiguousarray(y_floor[idx], dtype=np.float64), float(half), float(thr),
-                         float(WEDGE_DIP), float(half + 2.0 * WEDGE_THICKNESSES * half + 1.0))
+                         float(WEDGE_DIP), float(half + 2.0 * WEDGE_THICKNESSES * half + 1.0))[0]
     new = off[idx] - (edge - half)
     # (towards the support only, and not below the rest line: the support is rigid)
     ok = np.isfinite(edge) & (new <= off[idx]) & (y_floor[idx] - (nodes[idx, 1] + new * normals[idx, 1]) >= 0.0)
     out[idx[ok]] = new[ok]
+    return out
+
+
+def pair_over_gap(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray, top: np.ndarray,
+                  bot: np.ndarray, cand: np.ndarray, y_floor: np.ndarray, half: float, level: float,
+                  noise: float | None) -> np.ndarray:
+    """Lower edges of pairs seen just above the support with a gap under them (``bot`` elsewhere).
+
+    A strip lifting off a dark support (an arm starting to turn, a wrapped
+    strip's foot), its two edges seen h apart: the level beyond its lower
+    edge, taken 2.5-5 px out, lies on the support across a gap narrower than
+    that, so the crossing half-way to it sits high on the strip's own
+    flank and the pair's midpoint comes out high (a blurred arm 0.5-0.7 px
+    above its lift).  Where the profile from the centre to the support's
+    surface dips below both the strip's and the support's levels by more
+    than the noise (the gap shows; see :func:`wedge_edges` for the levels),
+    the lower edge is the crossing of half the strip's level into a resolved
+    gap (below ``WEDGE_DIP`` of it: the gap reaches the background), and is
+    dropped where the gap is not resolved (blur fills it: no crossing there
+    is unbiased), leaving the upper edge, against the background, to place
+    the node.  ``cand``: the nodes to look at (pairs facing the support, the
+    upper edge against the background).
+    """
+    out = bot.copy()
+    down = -normals[:, 1] > 0.3
+    off = 0.5 * (top + bot)
+    c = nodes + np.where(np.isfinite(off), off, 0.0)[:, None] * normals
+    near = (y_floor - c[:, 1] < WEDGE_THICKNESSES * 2.0 * half) & (y_floor - c[:, 1] > 0.25)
+    idx = np.flatnonzero(cand & down & near & np.isfinite(off))
+    if idx.size == 0:
+        return out
+    thr = max(0.1 * level, 4.0 * (noise or 0.0))
+    edge, pg, core, sup = _wedge_kernel(feature, np.ascontiguousarray(c[idx]), np.ascontiguousarray(normals[idx]),
+                                        np.ascontiguousarray(y_floor[idx], dtype=np.float64), float(half),
+                                        float(thr), float(WEDGE_DIP),
+                                        float(half + 2.0 * WEDGE_THICKNESSES * half + 1.0))
+    gap = np.isfinite(pg) & (sup >= 0.5 * core) & (pg < np.minimum(core, sup) - thr)
+    out[idx[gap]] = np.where(np.isfinite(edge[gap]), off[idx[gap]] - edge[gap], np.nan)
     return out
 
 
@@ -2024,6 +2069,9 @@ def _wedge_kernel(feature, c, normals, y_floor, half, thr, dip, u_max):
     n_u = int(np.ceil(u_max / step))
     n = c.shape[0]
     out = np.full(n, np.nan)
+    gaps = np.full(n, np.nan)
+    cores = np.full(n, np.nan)
+    sups = np.full(n, np.nan)
     prof = np.empty(n_u)
     for i in range(n):
         nx, ny = normals[i, 0], normals[i, 1]
@@ -2052,6 +2100,7 @@ def _wedge_kernel(feature, c, normals, y_floor, half, thr, dip, u_max):
             u = u0 + d / dn
             sup += bilinear_at(feature, c[i, 0] - nx * u, c[i, 1] - ny * u, np.float32(np.nan))
         sup /= 3.0
+        gaps[i], cores[i], sups[i] = pg, core, sup
         # (a support at least half as dark as the strip: the level beyond taken on it moved the
         # crossing; against a pale one, as in front light, the crossing is not pulled up)
         if not (np.isfinite(sup) and sup >= 0.5 * core and pg < min(core, sup) - thr and pg < dip * core):
@@ -2068,7 +2117,7 @@ def _wedge_kernel(feature, c, normals, y_floor, half, thr, dip, u_max):
         p0, p1 = prof[ja], prof[ja + 1]
         f = (p0 - mid) / (p0 - p1) if p0 != p1 else 0.5
         out[i] = ja * step + min(max(f, 0.0), 1.0) * step
-    return out
+    return out, gaps, cores, sups
 
 
 #: the tilt of the strip at rest searched for (degrees either way) and its step
