@@ -876,7 +876,8 @@ def test_pair_just_above_the_support_over_a_gap(gap, sigma):
     top, bot, _, _, _ = edges_along_normals(f, nodes, q, 2.0, 1.0, 3.0, spread=True)
     plain = np.median(100.3 - 0.5 * (top + bot)) - 100.0
     fin = np.isfinite(top) & np.isfinite(bot)
-    bot2 = pair_over_gap(f, nodes, q, top, bot, fin, np.full_like(x, rest), 2.0, 1.0, 0.01)
+    bot2, over = pair_over_gap(f, nodes, q, top, bot, fin, np.full_like(x, rest), 2.0, 1.0, 0.01)
+    assert over[fin].all()
     centre = np.where(np.isfinite(bot2), 0.5 * (top + bot2), top - 2.0)
     assert fin.mean() > 0.9 and plain < -0.3          # (y down: high is negative)
     assert np.all(np.abs(100.3 - centre[fin] - 100.0) < 0.1)

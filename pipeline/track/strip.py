@@ -1644,12 +1644,13 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             ok2 = np.abs(t2 - b2 - w_exp[sh]) < tol[sh]
             top[sh[ok2]], bot[sh[ok2]] = t2[ok2], b2[ok2]
             width = top - bot
+        over_gap = np.zeros(m, bool)
         if floor is not None:
             # a pair just above a dark support with a gap showing under it (see pair_over_gap)
-            bot = pair_over_gap(feature, nodes, q, top, bot,
-                                np.isfinite(width) & (np.abs(width - w_exp) < tol) & (o_b >= 0.5 * state.level)
-                                & (o_t < 0.15 * state.level),
-                                floor[0] * nodes[:, 0] + floor[1], half, state.level, noise)
+            bot, over_gap = pair_over_gap(feature, nodes, q, top, bot,
+                                          np.isfinite(width) & (np.abs(width - w_exp) < tol)
+                                          & (o_b >= 0.5 * state.level) & (o_t < 0.15 * state.level),
+                                          floor[0] * nodes[:, 0] + floor[1], half, state.level, noise)
             width = top - bot
         both = np.isfinite(top) & np.isfinite(bot) & (np.abs(width - w_exp) < np.maximum(1.0, 0.35 * w_exp))
         # the strip's level next to each end (lowered where the arm's motion spreads it), measured
@@ -1711,7 +1712,7 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             # outline.  Not on a dry end hidden inside the silhouette (2 or more nodes dark on both
             # sides): that end is carried by continuity (carry_hidden_ends)
             o_far = np.where(use_top, o_b, o_t)
-            in_cap = ~both & off_floor & (o_far > 0.7 * state.level) & ~touching
+            in_cap = ~both & off_floor & (o_far > 0.7 * state.level) & ~touching & ~over_gap
             for side in (0, 1):
                 if side == 0:
                     dry = s_nodes < wet[0] - 2.0 - MENISCUS_PX
@@ -2025,7 +2026,7 @@ def wedge_edges(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray, sin
 
 def pair_over_gap(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray, top: np.ndarray,
                   bot: np.ndarray, cand: np.ndarray, y_floor: np.ndarray, half: float, level: float,
-                  noise: float | None) -> np.ndarray:
+                  noise: float | None) -> tuple[np.ndarray, np.ndarray]:
     """Lower edges of pairs seen just above the support with a gap under them (``bot`` elsewhere).
 
     A strip lifting off a dark support (an arm starting to turn, a wrapped
@@ -2041,16 +2042,19 @@ def pair_over_gap(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray, t
     dropped where the gap is not resolved (blur fills it: no crossing there
     is unbiased), leaving the upper edge, against the background, to place
     the node.  ``cand``: the nodes to look at (pairs facing the support, the
-    upper edge against the background).
+    upper edge against the background).  Also returns the nodes where that
+    gap shows (the dark beyond their lower side is the support's, not the
+    drop's: they do not lie inside its silhouette).
     """
     out = bot.copy()
+    over = np.zeros(bot.shape[0], bool)
     down = -normals[:, 1] > 0.3
     off = 0.5 * (top + bot)
     c = nodes + np.where(np.isfinite(off), off, 0.0)[:, None] * normals
     near = (y_floor - c[:, 1] < WEDGE_THICKNESSES * 2.0 * half) & (y_floor - c[:, 1] > 0.25)
     idx = np.flatnonzero(cand & down & near & np.isfinite(off))
     if idx.size == 0:
-        return out
+        return out, over
     thr = max(0.1 * level, 4.0 * (noise or 0.0))
     edge, pg, core, sup = _wedge_kernel(feature, np.ascontiguousarray(c[idx]), np.ascontiguousarray(normals[idx]),
                                         np.ascontiguousarray(y_floor[idx], dtype=np.float64), float(half),
@@ -2058,7 +2062,8 @@ def pair_over_gap(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray, t
                                         float(half + 2.0 * WEDGE_THICKNESSES * half + 1.0))
     gap = np.isfinite(pg) & (sup >= 0.5 * core) & (pg < np.minimum(core, sup) - thr)
     out[idx[gap]] = np.where(np.isfinite(edge[gap]), off[idx[gap]] - edge[gap], np.nan)
-    return out
+    over[idx[gap]] = True
+    return out, over
 
 
 @njit(cache=True)
