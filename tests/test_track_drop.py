@@ -422,3 +422,19 @@ def test_a_drop_seen_as_a_bright_rim_is_found():
     assert abs(x - 140.3) < 1.0 and abs(y - 90.7) < 1.0 and abs(r / 30.0 - 1) < 0.1
     c = fit_drop(f, g)
     assert c is not None and abs(c.r / 30.0 - 1) < 0.02 and np.hypot(c.x - 140.3, c.y - 90.7) < 0.3
+
+
+def test_rim_level_is_not_biased_up_by_noise():
+    """The drop's rim level is the largest of the rays' median levels over radii just inside the
+    outline; the largest of ~18 noisy medians is biased up by the noise, which pulls the half-way
+    crossing in (front light with noise 4 %: R -0.20 to -0.22 %).  Each median averaged over 1 px of
+    radius first: on a disc at level 1 (blurred 0.8 px) with noise 0.1, the rim level over 20 noise
+    draws is within 0.006 of 1 (0.0087 without the averaging, 0.0040 with it)."""
+    from scipy.ndimage import gaussian_filter
+    from pipeline.track.drop import ray_edges
+    rng = np.random.default_rng(0)
+    yy, xx = np.mgrid[0:200, 0:300]
+    base = gaussian_filter((np.hypot(xx - 150.3, yy - 100.2) < 35.0).astype(float), 0.8)
+    rims = [ray_edges((base + rng.normal(0, 0.1, base.shape)).astype(np.float32), 150.3, 100.2, 35.0, 128,
+                      0.25)[3] for _ in range(20)]
+    assert abs(np.mean(rims) - 1.0) < 0.006

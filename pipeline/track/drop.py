@@ -318,6 +318,11 @@ def ray_edges(feature: np.ndarray, xc: float, yc: float, r: float, n_rays: int, 
     return xc + ca[ok] * re, yc + sa[ok] * re, ang[ok], float(rim), bool(clipped)
 
 
+#: the drop's rim level is the largest median level over radii inside its outline, each median
+#: averaged over this many px of radius first (see _ray_edges_kernel)
+RIM_SMOOTH_PX = 1.0
+
+
 @njit(cache=True)
 def _ray_edges_kernel(feature, xc, yc, ca, sa, radii, r, step, blocked, has_blocked, rim_level):
     """The rays of :func:`ray_edges`: (indices of the rays with an edge, edge radii, rim level,
@@ -357,13 +362,27 @@ def _ray_edges_kernel(feature, xc, yc, ca, sa, radii, r, step, blocked, has_bloc
         # lightens the drop towards its centre: the median over a wider band inside (0.7 to 0.95 R,
         # before) lay below the rim's level, which moved the half-way crossing outwards (R +0.46 %
         # with a spot of sigma 0.5 R, +0.77 % at 0.7 R; now +0.11 % and +0.21 %)
+        # (each radius's median first averaged with its neighbours over RIM_SMOOTH_PX: the largest of
+        # the raw medians was biased up by the noise, the edge then pulled in, R -0.2 % front-lit
+        # with noise 4 %)
         col = np.empty(rows.size, np.float32)
-        rim_level = -np.inf
+        med = np.full(k, np.nan)
         for j in range(k):
             if inside[j]:
                 for q in range(rows.size):
                     col[q] = prof[rows[q], j]
-                rim_level = max(rim_level, np.median(col))
+                med[j] = np.median(col)
+        half_w = max(0, int(round(0.5 * RIM_SMOOTH_PX / step)))
+        rim_level = -np.inf
+        for j in range(k):
+            if inside[j]:
+                acc = 0.0
+                cnt = 0
+                for jj in range(max(0, j - half_w), min(k, j + half_w + 1)):
+                    if inside[jj]:
+                        acc += med[jj]
+                        cnt += 1
+                rim_level = max(rim_level, acc / cnt)
         if not np.isfinite(rim_level):
             rim_level = 1.0
     n_out = np.count_nonzero(outside)
