@@ -1652,7 +1652,7 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
                                           & (o_b >= 0.5 * state.level) & (o_t < 0.15 * state.level),
                                           floor[0] * nodes[:, 0] + floor[1], half, state.level, noise)
             width = top - bot
-        both = np.isfinite(top) & np.isfinite(bot) & (np.abs(width - w_exp) < np.maximum(1.0, 0.35 * w_exp))
+        both = np.isfinite(top) & np.isfinite(bot) & (np.abs(width - w_exp) < tol)
         # the strip's level next to each end (lowered where the arm's motion spreads it), measured
         # across it clear of the tip (whose normals cross the end)
         spacing = state.length / max(m - 1, 1)
@@ -2004,19 +2004,12 @@ def wedge_edges(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray, sin
     taken.  A gap narrower than the blur (under about 1 px at a 0.6 px
     defocus) is not resolved, and its bias stays.
     """
-    m = nodes.shape[0]
-    out = np.full(m, np.nan)
-    down = -normals[:, 1] > 0.3            # the normal's negative side faces the support (y down)
+    out = np.full(nodes.shape[0], np.nan)
     off = np.where(np.isfinite(single), single, 0.0)
-    c = nodes + off[:, None] * normals
-    near = (y_floor - c[:, 1] < WEDGE_THICKNESSES * 2.0 * half) & (y_floor - c[:, 1] > 0.25)
-    idx = np.flatnonzero(cand & down & near)
+    idx, res = _gap_under(feature, nodes + off[:, None] * normals, normals, cand, y_floor, half, level, noise)
     if idx.size == 0:
         return out
-    thr = max(0.1 * level, 4.0 * (noise or 0.0))
-    edge = _wedge_kernel(feature, np.ascontiguousarray(c[idx]), np.ascontiguousarray(normals[idx]),
-                         np.ascontiguousarray(y_floor[idx], dtype=np.float64), float(half), float(thr),
-                         float(WEDGE_DIP), float(half + 2.0 * WEDGE_THICKNESSES * half + 1.0))[0]
+    edge = res[0]
     new = off[idx] - (edge - half)
     # (towards the support only, and not below the rest line: the support is rigid)
     ok = np.isfinite(edge) & (new <= off[idx]) & (y_floor[idx] - (nodes[idx, 1] + new * normals[idx, 1]) >= 0.0)
@@ -2048,22 +2041,38 @@ def pair_over_gap(feature: np.ndarray, nodes: np.ndarray, normals: np.ndarray, t
     """
     out = bot.copy()
     over = np.zeros(bot.shape[0], bool)
-    down = -normals[:, 1] > 0.3
     off = 0.5 * (top + bot)
-    c = nodes + np.where(np.isfinite(off), off, 0.0)[:, None] * normals
-    near = (y_floor - c[:, 1] < WEDGE_THICKNESSES * 2.0 * half) & (y_floor - c[:, 1] > 0.25)
-    idx = np.flatnonzero(cand & down & near & np.isfinite(off))
+    idx, (edge, pg, core, sup) = _gap_under(feature, nodes + np.where(np.isfinite(off), off, 0.0)[:, None] * normals,
+                                            normals, cand & np.isfinite(off), y_floor, half, level, noise)
     if idx.size == 0:
         return out, over
-    thr = max(0.1 * level, 4.0 * (noise or 0.0))
-    edge, pg, core, sup = _wedge_kernel(feature, np.ascontiguousarray(c[idx]), np.ascontiguousarray(normals[idx]),
-                                        np.ascontiguousarray(y_floor[idx], dtype=np.float64), float(half),
-                                        float(thr), float(WEDGE_DIP),
-                                        float(half + 2.0 * WEDGE_THICKNESSES * half + 1.0))
+    thr = _gap_threshold(level, noise)
     gap = np.isfinite(pg) & (sup >= 0.5 * core) & (pg < np.minimum(core, sup) - thr)
     out[idx[gap]] = np.where(np.isfinite(edge[gap]), off[idx[gap]] - edge[gap], np.nan)
     over[idx[gap]] = True
     return out, over
+
+
+def _gap_threshold(level: float, noise: float | None) -> float:
+    """The contrast by which a gap under the strip must dip below the strip's and the support's levels."""
+    return max(0.1 * level, 4.0 * (noise or 0.0))
+
+
+def _gap_under(feature: np.ndarray, c: np.ndarray, normals: np.ndarray, cand: np.ndarray, y_floor: np.ndarray,
+               half: float, level: float, noise: float | None):
+    """The nodes among ``cand`` whose normal's negative side faces the support and whose centres ``c`` lie
+    0.25 px to ``WEDGE_THICKNESSES`` thicknesses above the rest line, and :func:`_wedge_kernel`'s
+    results for them (edges, gap, core and support levels), shared by :func:`wedge_edges` and
+    :func:`pair_over_gap`."""
+    down = -normals[:, 1] > 0.3            # the normal's negative side faces the support (y down)
+    near = (y_floor - c[:, 1] < WEDGE_THICKNESSES * 2.0 * half) & (y_floor - c[:, 1] > 0.25)
+    idx = np.flatnonzero(cand & down & near)
+    if idx.size == 0:
+        return idx, (np.empty(0),) * 4
+    return idx, _wedge_kernel(feature, np.ascontiguousarray(c[idx]), np.ascontiguousarray(normals[idx]),
+                              np.ascontiguousarray(y_floor[idx], dtype=np.float64), float(half),
+                              float(_gap_threshold(level, noise)), float(WEDGE_DIP),
+                              float(half + 2.0 * WEDGE_THICKNESSES * half + 1.0))
 
 
 @njit(cache=True)
