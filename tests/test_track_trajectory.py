@@ -69,3 +69,24 @@ def test_first_maximum_of_a_jittering_spreading_is_less_biased_up():
         assert 0.7 < top2.mean(), (name, top2.mean())
         assert abs(err.mean()) < 0.55 and err.mean() < top2.mean() - 0.3, (name, err.mean(), top2.mean())
         assert err.std() < top2.std() + 0.05, (name, err.std(), top2.std())
+
+
+def test_first_maximum_of_a_sharp_peak_after_a_fast_rise_is_not_cut():
+    """A drop spreading over 3 frames to its peak, which it holds for one frame, then receding by 0.6 %
+    a frame (jitter 0.1 px, 200 draws): the parabola about the peak overshoots such a rise, and its cap
+    must not lie below the peak.  The mean of the two largest raw values near it (the cap used before)
+    is 0.3 px low there; the value found must be within 0.05 px of the peak on average."""
+    from pipeline.track.tracker import _first_maximum
+    t = np.arange(40, dtype=float)
+    true = np.where(t < 10, np.nan, np.minimum(100.0 * (t - 9.0) / 4.0, 100.0 - 0.6 * (t - 13.0)))
+    rng = np.random.default_rng(1)
+    err, top2 = [], []
+    for _ in range(200):
+        d = true + rng.normal(0.0, 0.1, t.size)
+        k, v = _first_maximum(d, 5)
+        err.append(v - 100.0)
+        near = np.sort(d[max(0, k - 2):k + 3])[::-1]
+        top2.append(near[:2].mean() - 100.0)
+    assert np.mean(top2) < -0.25, np.mean(top2)          # the case is one the old cap cut
+    assert abs(np.mean(err)) < 0.05, np.mean(err)
+    assert np.std(err) < 0.2, np.std(err)

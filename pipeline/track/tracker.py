@@ -1263,8 +1263,10 @@ def _first_maximum(delta: np.ndarray, window: int) -> tuple[int, float]:
     peak: the first frame whose smoothed value is the largest within
     ``window`` frames on either side, unless Delta keeps rising afterwards by
     more than 0.2 % (a plateau creeping up); a Delta that only grows gives
-    its largest value.  The peak's value is the mean of the two largest raw
-    values within two frames of it (a running median flattens a sharp peak).
+    its largest value.  The peak's value is the largest, within
+    ``PEAK_FIT_HALF`` frames, of the parabola through the raw values about
+    it (a running median flattens a sharp peak), never above the largest raw
+    value within two frames of it.
     Returns (frame index, value in the units of ``delta``).
     """
     idx = np.nonzero(np.isfinite(delta))[0]
@@ -1284,7 +1286,7 @@ def _first_maximum(delta: np.ndarray, window: int) -> tuple[int, float]:
     w_lo = max(0, jpk - 2)
     win = d[w_lo:jpk + 3]
     near = np.sort(win)[::-1]
-    value = float(near[:2].mean()) if near.size >= 2 else float(d[jpk])
+    value = float(near[0]) if near.size else float(d[jpk])
     lo, hi = max(0, jpk - PEAK_FIT_HALF), min(k, jpk + PEAK_FIT_HALF + 1)
     if hi - lo >= 5:
         # the parabola through the raw values about the peak: its largest value in the window (the
@@ -1294,9 +1296,10 @@ def _first_maximum(delta: np.ndarray, window: int) -> tuple[int, float]:
         cand = [t[0], t[-1]]
         if c2 < 0 and t[0] < -0.5 * c1 / c2 < t[-1]:
             cand.append(-0.5 * c1 / c2)
-        # never above the mean of the two largest raw values near the peak: a parabola through a fast
-        # rise that stops (a drop spreading over 2-3 frames, then still) overshoots it (the demo's
-        # Delta_max +4 %; capped at the largest raw value, +0.01 to +0.34 %)
+        # never above the largest raw value near the peak: a parabola through a fast rise that stops
+        # (a drop spreading over 2-3 frames, then still) overshoots it (the demo's Delta_max +4 %).
+        # Capped at the mean of the two largest raw values instead, a sharp peak after a fast rise
+        # (one frame at the top, then a slow recession) came out below it by half its last step
         value = min(float(max(np.polyval([c2, c1, c0], cand))), value)
     return int(idx[w_lo + int(np.argmax(win))]), value
 
