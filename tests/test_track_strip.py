@@ -743,6 +743,46 @@ def test_end_profile_averaged_across_the_strip_errs_less():
     assert np.sqrt(np.mean(one ** 2)) > 1.2 * np.sqrt(np.mean(three ** 2)), (one, three)
 
 
+def _smeared_end(seed: int, tilt: float, noise: float = 0.02) -> np.ndarray:
+    """A 4 px strip (level 0.6) ending at column 100, moving 12 px across itself during the exposure
+    (48 instants; ``tilt``: its end moving along it by that fraction of the motion across), defocused
+    by 1.5 px, with noise."""
+    k = 8
+    yy = (np.arange(80 * k) + 0.5) / k - 0.5
+    xx = (np.arange(160 * k) + 0.5) / k - 0.5
+    acc = np.zeros((80 * k, 160 * k))
+    for j in range(48):
+        dy = -6.0 + 12.0 * (j + 0.5) / 48
+        acc += (np.abs(yy - 40.0 - dy) <= 2.0)[:, None] & ((xx >= 0.0) & (xx <= 100.0 + tilt * dy))[None, :]
+    return _blurred(0.6 * acc / 48, k, 1.5, noise, seed=seed)
+
+
+def test_spread_end_profile_averaged_across_its_smear_errs_less():
+    """The tip of a fast arm smeared 12 px across itself by its motion (its contrast spread to a third of
+    the strip's level), defocused by 1.5 px, noise 2 %: the mean of five lines across the smear
+    (SPREAD_ACROSS of its width apart) finds the end within 0.06 px on average and with at least 1.6
+    times less scatter than the single line along the centreline, whose noise moves its crossing on
+    the faint plateau by about 0.4 px (40 noise draws; the end moving along the arm too, tilting the
+    smear's end, as well)."""
+    from pipeline.track.strip import SPREAD_ACROSS, find_ends
+    assert 0.0 < SPREAD_ACROSS <= 0.25
+    clean = _smeared_end(0, 0.0, noise=0.0)
+    peak = float(clean[:, 60].max())
+    width = float(np.count_nonzero(clean[:, 60] > 0.5 * peak))
+    assert peak < 0.4 * 0.6 and width > 10            # a spread end, as the tracker measures it
+    nodes = np.column_stack([np.arange(98.0, 19.0, -2.0), np.full(40, 40.0)])   # its tip 2 px short
+    for tilt in (0.0, 0.25):
+        one, five = [], []
+        for seed in range(40):
+            F = _smeared_end(seed, tilt)
+            one.append(find_ends(F, nodes, 0.6, 8.0, end_levels=(peak, peak))[0] - 2.0)
+            five.append(find_ends(F, nodes, 0.6, 8.0, end_levels=(peak, peak),
+                                  spread_across=(width, width))[0] - 2.0)
+        one, five = np.array(one), np.array(five)
+        assert abs(five.mean()) < 0.06, (tilt, five.mean())
+        assert one.std() > 1.6 * five.std(), (tilt, one.std(), five.std())
+
+
 def test_origin_is_the_left_end_averaged_along_the_strip_over_the_frames_at_rest():
     """The output's origin (the left end in the first frame): along the strip the mean of the left ends
     of the frames before impact, across it the first frame's rest line; frames from the impact on, and

@@ -1415,11 +1415,15 @@ def _median(x: np.ndarray) -> float:
 #: the profile along the strip at an end is the mean of three lines: along the centreline and this
 #: fraction of the strip's thickness either side of it
 END_ACROSS = 0.25
+#: a spread end's profile along the strip is the mean of five lines: along the centreline and one and
+#: two times this fraction of the smear's width either side of it
+SPREAD_ACROSS = 0.15
 
 
 def find_ends(feature: np.ndarray, nodes: np.ndarray, level: float, search: float,
               step: float = 0.25, end_levels: tuple[float, float] | None = None,
-              clear: bool = False, across: tuple[float, float] = (0.0, 0.0)) -> tuple[float, ...]:
+              clear: bool = False, across: tuple[float, float] = (0.0, 0.0),
+              spread_across: tuple[float, float] = (0.0, 0.0)) -> tuple[float, ...]:
     """How far each end of the line lies beyond the chain's end nodes, px.
 
     Samples along the tangent from a few px inside each end to ``search`` px
@@ -1441,6 +1445,15 @@ def find_ends(feature: np.ndarray, nodes: np.ndarray, level: float, search: floa
     clear : bool
         Also return, for each end, whether it stands clear against the
         background (dark line inside it, background beyond).
+    across : (left, right)
+        Offset (px) across the strip of two more lines along it, either side
+        of the centreline, whose mean profile is used at an end standing
+        clear and not spread (an end resting on the support); 0: one line.
+    spread_across : (left, right)
+        Width (px) of a spread end's smear across the arm (0: unknown): at an
+        end standing clear and spread, the profile is the mean of five lines
+        up to ``2 SPREAD_ACROSS`` of that width either side of the
+        centreline.
 
     Returns
     -------
@@ -1451,14 +1464,15 @@ def find_ends(feature: np.ndarray, nodes: np.ndarray, level: float, search: floa
     er = end_levels[1] if end_levels is not None else np.nan
     nodes = np.ascontiguousarray(nodes, dtype=np.float64)
     ext = _find_ends_kernel(feature, nodes, float(level), float(search), float(step), float(el), float(er),
-                            float(across[0]), float(across[1]))
+                            float(across[0]), float(across[1]), float(spread_across[0]), float(spread_across[1]))
     if clear:
         return float(ext[0]), float(ext[1]), bool(ext[2]), bool(ext[3])
     return float(ext[0]), float(ext[1])
 
 
 @njit(cache=True)
-def _find_ends_kernel(feature, nodes, level, search, step, end_level_l, end_level_r, across_l, across_r):
+def _find_ends_kernel(feature, nodes, level, search, step, end_level_l, end_level_r, across_l, across_r,
+                      spread_l, spread_r):
     """Both ends' extensions (see :func:`find_ends`)."""
     n_u = int(np.ceil((search + 12.0) / step))
     u = -6.0 + np.arange(n_u) * step
@@ -1471,11 +1485,13 @@ def _find_ends_kernel(feature, nodes, level, search, step, end_level_l, end_leve
             tx, ty = nodes[0, 0] - nodes[1, 0], nodes[0, 1] - nodes[1, 1]
             end_lvl = end_level_l
             across = across_l
+            spread_w = spread_l
         else:
             ex, ey = nodes[m - 1, 0], nodes[m - 1, 1]
             tx, ty = nodes[m - 1, 0] - nodes[m - 2, 0], nodes[m - 1, 1] - nodes[m - 2, 1]
             end_lvl = end_level_r
             across = across_r
+            spread_w = spread_r
         nt = max(np.hypot(tx, ty), 1e-12)
         tx /= nt
         ty /= nt
@@ -1495,6 +1511,20 @@ def _find_ends_kernel(feature, nodes, level, search, step, end_level_l, end_leve
                 px, py = ex + tx * u[j], ey + ty * u[j]
                 vals[j] = (vals[j] + bilinear_at(feature, px - ty * across, py + tx * across, np.float32(0.0))
                            + bilinear_at(feature, px + ty * across, py - tx * across, np.float32(0.0))) / 3.0
+            outside = np.median(vals[u > search + 3])
+            local = np.median(vals[(u >= -6.0) & (u <= -2.5)])
+        elif clear and spread_w > 0.0 and lvl_end < SPREAD_PEAK * level:
+            # an end spread by its motion across the arm: the smear is ``spread_w`` wide, and the ends
+            # of the exposure's positions lie on a line across it; its profile is the mean of five
+            # lines within the smear, symmetric about the centreline (the noise on a faint plateau
+            # moved a single line's crossing most)
+            for j in range(n_u):
+                px, py = ex + tx * u[j], ey + ty * u[j]
+                acc_v = vals[j]
+                for a in (-2.0, -1.0, 1.0, 2.0):
+                    d = a * SPREAD_ACROSS * spread_w
+                    acc_v += bilinear_at(feature, px - ty * d, py + tx * d, np.float32(0.0))
+                vals[j] = acc_v / 5.0
             outside = np.median(vals[u > search + 3])
             local = np.median(vals[(u >= -6.0) & (u <= -2.5)])
         res[2 + k] = 1.0 if clear else 0.0
@@ -1659,6 +1689,9 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         tip = max(1, int(np.ceil(2 * half / spacing)))
         span = max(3, int(round(10.0 / spacing)))
         end_levels = tuple(_median(peak[sl][both[sl]]) if both[sl].any() else np.nan
+                           for sl in (slice(tip, tip + span), slice(m - tip - span, m - tip)))
+        # ... and its width there (a spread end's smear across the arm)
+        end_widths = tuple(_median(width[sl][both[sl]]) if both[sl].any() else 0.0
                            for sl in (slice(tip, tip + span), slice(m - tip - span, m - tip)))
         c_both = 0.5 * (top + bot)
         # a lone edge implies the centre half the expected width inside it (spread: wider than h)
@@ -1895,7 +1928,7 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
                 across = tuple(END_ACROSS * thickness if np.all(np.abs(lift[sl]) < FLOOR_SNAP_PX + 0.5) else 0.0
                                for sl in (slice(0, tip + 1), slice(m - tip - 1, m)))
             el, er, clear_l, clear_r = find_ends(feature, nodes, state.level, search, end_levels=end_levels,
-                                                 clear=True, across=across)
+                                                 clear=True, across=across, spread_across=end_widths)
             el, er = clamp(float(el), -search, search), clamp(float(er), -search, search)
             if wet is not None:
                 # an end hidden in the drop's silhouette has no end of its own to find (it is carried);
