@@ -224,14 +224,15 @@ def test_closing_contact_lines_at_a_grazing_crossing(condition, before):
     within 0.3 px of the circle over 20 px of strip, and the crossing is not located by the image (it
     crept 5-9 px up or down the arm: contact lines ``before[0]`` px RMS, spreading_max ``before[1]`` %
     off).  Weighed against the prediction by the crossing's slope (pipeline.track.contact.
-    fuse_with_prediction), the contact lines meet their 1 px target and spreading_max stays within 2 %
-    (1 % where the strip is sharp)."""
+    fuse_with_prediction), the contact lines meet their 1 px target.  At that angle a wet face offset
+    by 0.17 px moves the crossing by about 2 px: the face lies half the known thickness from the
+    centreline, not half the width a defocus shows (4.33 px for 4; the defocused arms' spreading_max
+    was +1.25 % with it), and spreading_max stays within its 1 % target."""
     r = track_grid_point(condition, "fold-closing")
     assert "error" not in r, r.get("error")
     assert r["contact_rms_px"] < TARGETS["contact_rms_px"] < before[0]
     assert r["contact_missing"] == 0 and r["final_state_ok"]
-    limit = 2.0 if condition.startswith("defocus") else TARGETS["spreading_max_err_pct"]
-    assert abs(r["spreading_max_err_pct"]) < limit
+    assert abs(r["spreading_max_err_pct"]) < TARGETS["spreading_max_err_pct"]
 
 
 def _tilted(condition, preset, degrees, seed=3):

@@ -841,7 +841,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
             # --- contact phase
             rec_phase[i] = "contact"
             vel_c = contact_velocity(prev_contacts, prev2_contacts)
-            cr = measure_contacts(F, state.nodes, 0.5 * state.thickness, rim if rim else 0.8, s_mid, seed, r_est,
+            cr = measure_contacts(F, state.nodes, _face_half(hint, state), rim if rim else 0.8, s_mid, seed, r_est,
                                   s.contact_offsets_px, s.outlier_sigma, prev_contacts, velocity=vel_c,
                                   held=any(hold.held), measured=state.measured)
             n_contact += 1
@@ -862,7 +862,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
                 fused = []
                 for k, sk in enumerate((cr.s_left, cr.s_right)):
                     last = 0.0 if prev2_contacts is None else abs(prev_contacts[k] - prev2_contacts[k])
-                    slope = crossing_slope(cr.circle, state.nodes, 0.5 * state.thickness, sk)
+                    slope = crossing_slope(cr.circle, state.nodes, _face_half(hint, state), sk)
                     fused.append(fuse_with_prediction(sk, pred_c[k], slope, max(PREDICTION_SIGMA_PX, last)))
                 cr.s_left, cr.s_right = fused
             cont[i] = cr
@@ -1254,6 +1254,12 @@ def _running_median(d: np.ndarray, half: int) -> np.ndarray:
 #: the value of Delta's first maximum: the parabola fitted to the raw values within this many frames
 #: of the smoothed peak
 PEAK_FIT_HALF = 3
+
+
+def _face_half(hint: float | None, state: StripState) -> float:
+    """Half the strip's thickness, px, where its wet face lies from the centreline: the known thickness's
+    where given (the width the edges show is widened by blur), else the tracked width's."""
+    return 0.5 * (hint if hint is not None else state.thickness)
 
 
 def _first_maximum(delta: np.ndarray, window: int) -> tuple[int, float]:
