@@ -42,6 +42,8 @@ SCENARIOS = {
 
 
 #: the tracker's targets (docs/track.md): |error| below these
+#: the throughput's runs of each kind (decode only, tracking), interleaved; the fastest of each is reported
+THROUGHPUT_REPEATS = 7
 TARGETS = {"R_err_pct": 0.2, "U_err_pct": 0.5, "t_impact_err_frames": 0.3, "contact_rms_px": 1.0,
            "spreading_max_err_pct": 1.0, "centerline_worst_rms_px": 0.5, "length_err_pct": 1.0}
 
@@ -268,10 +270,11 @@ def main(argv: list[str] | None = None) -> int:
     sc, op = Scenario(n_frames=200, fold="open", fold_start_s=0.5e-3, fold_duration_s=5e-3), Optics()
     with tempfile.TemporaryDirectory() as tmp:
         paths = render_recording(sc, Path(tmp) / "bench.avi", op, seed=1)
-        # best of 3 of each (the machine may be shared), interleaved
+        # best of THROUGHPUT_REPEATS of each (the machine may be shared: a run's speed drifts by 30 % and
+        # more between minutes), interleaved so that both rates see the same spells
         t_decode = t_track = np.inf
         track_frames_warm = False
-        for _ in range(3):
+        for _ in range(THROUGHPUT_REPEATS):
             t0 = time.perf_counter()
             with open_recording(paths["video"]) as rec:
                 frames = [np.asarray(f) for f in rec.iter_frames()]
@@ -359,7 +362,7 @@ def main(argv: list[str] | None = None) -> int:
         load = "load average %.1f %.1f %.1f on %d cores" % (*os.getloadavg(), os.cpu_count() or 0)
     except OSError:  # pragma: no cover
         load = "load unknown"
-    lines += ["", "## Throughput (one core, 512x256 8-bit AVI, open fold, 200 frames, best of 3)", "",
+    lines += ["", f"## Throughput (one core, 512x256 8-bit AVI, open fold, 200 frames, best of {THROUGHPUT_REPEATS})", "",
               f"Machine: {load} at the end of the run.", "",
               f"* decode only (baseline): {decode_fps:.0f} frames/s",
               f"* full tracking (after decoding): {track_fps:.0f} frames/s",
