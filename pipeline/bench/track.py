@@ -42,10 +42,10 @@ SCENARIOS = {
 
 
 #: the tracker's targets (docs/track.md): |error| below these
-#: the throughput's runs of each kind (decode only, tracking), interleaved; the fastest of each is reported
-THROUGHPUT_REPEATS = 7
 TARGETS = {"R_err_pct": 0.2, "U_err_pct": 0.5, "t_impact_err_frames": 0.3, "contact_rms_px": 1.0,
            "spreading_max_err_pct": 1.0, "centerline_worst_rms_px": 0.5, "length_err_pct": 1.0}
+#: the throughput's runs of each kind (decode only, tracking), interleaved; the fastest of each is reported
+THROUGHPUT_REPEATS = 7
 
 #: base of the robustness grid: a small, short recording (fast), fold over 2.5 ms
 GRID_BASE = dict(n_frames=44, width_px=384, height_px=192, strip_length_mm=6.0, drop_radius_mm=0.7,

@@ -1291,8 +1291,7 @@ def _first_maximum(delta: np.ndarray, window: int) -> tuple[int, float]:
             break
     w_lo = max(0, jpk - 2)
     win = d[w_lo:jpk + 3]
-    near = np.sort(win)[::-1]
-    value = float(near[0]) if near.size else float(d[jpk])
+    value = float(win.max()) if win.size else float(d[jpk])
     lo, hi = max(0, jpk - PEAK_FIT_HALF), min(k, jpk + PEAK_FIT_HALF + 1)
     if hi - lo >= 5:
         # the parabola through the raw values about the peak: its largest value in the window (the
