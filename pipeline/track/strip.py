@@ -1471,6 +1471,18 @@ def find_ends(feature: np.ndarray, nodes: np.ndarray, level: float, search: floa
 
 
 @njit(cache=True)
+def _mean_across(feature, ex, ey, tx, ty, u, vals, offs):
+    """``vals`` (the profile along the unit tangent (tx, ty) from (ex, ey) at ``u``) replaced, in place,
+    by the mean of it and the profiles along the lines offset by ``offs`` (px) across it."""
+    for j in range(u.size):
+        px, py = ex + tx * u[j], ey + ty * u[j]
+        acc = vals[j]
+        for d in offs:
+            acc += bilinear_at(feature, px - ty * d, py + tx * d, np.float32(0.0))
+        vals[j] = acc / (offs.size + 1.0)
+
+
+@njit(cache=True)
 def _find_ends_kernel(feature, nodes, level, search, step, end_level_l, end_level_r, across_l, across_r,
                       spread_l, spread_r):
     """Both ends' extensions (see :func:`find_ends`)."""
@@ -1504,27 +1516,19 @@ def _find_ends_kernel(feature, nodes, level, search, step, end_level_l, end_leve
         local = np.median(vals[(u >= -6.0) & (u <= -2.5)])
         lvl_end = level if not np.isfinite(end_lvl) else min(level, end_lvl)
         clear = outside < 0.3 * level and local > 0.5 * lvl_end
+        offs = np.empty(0)
         if clear and across > 0.0 and lvl_end >= SPREAD_PEAK * level:
             # an end standing clear, not spread by its motion: its profile is the mean of three lines
             # across the strip
-            for j in range(n_u):
-                px, py = ex + tx * u[j], ey + ty * u[j]
-                vals[j] = (vals[j] + bilinear_at(feature, px - ty * across, py + tx * across, np.float32(0.0))
-                           + bilinear_at(feature, px + ty * across, py - tx * across, np.float32(0.0))) / 3.0
-            outside = np.median(vals[u > search + 3])
-            local = np.median(vals[(u >= -6.0) & (u <= -2.5)])
+            offs = np.array([across, -across])
         elif clear and spread_w > 0.0 and lvl_end < SPREAD_PEAK * level:
             # an end spread by its motion across the arm: the smear is ``spread_w`` wide, and the ends
             # of the exposure's positions lie on a line across it; its profile is the mean of five
             # lines within the smear, symmetric about the centreline (the noise on a faint plateau
             # moved a single line's crossing most)
-            for j in range(n_u):
-                px, py = ex + tx * u[j], ey + ty * u[j]
-                acc_v = vals[j]
-                for a in (-2.0, -1.0, 1.0, 2.0):
-                    d = a * SPREAD_ACROSS * spread_w
-                    acc_v += bilinear_at(feature, px - ty * d, py + tx * d, np.float32(0.0))
-                vals[j] = acc_v / 5.0
+            offs = np.array([-2.0, -1.0, 1.0, 2.0]) * SPREAD_ACROSS * spread_w
+        if offs.size:
+            _mean_across(feature, ex, ey, tx, ty, u, vals, offs)
             outside = np.median(vals[u > search + 3])
             local = np.median(vals[(u >= -6.0) & (u <= -2.5)])
         res[2 + k] = 1.0 if clear else 0.0
@@ -1688,11 +1692,13 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         spacing = state.length / max(m - 1, 1)
         tip = max(1, int(np.ceil(2 * half / spacing)))
         span = max(3, int(round(10.0 / spacing)))
-        end_levels = tuple(_median(peak[sl][both[sl]]) if both[sl].any() else np.nan
-                           for sl in (slice(tip, tip + span), slice(m - tip - span, m - tip)))
         # ... and its width there (a spread end's smear across the arm)
-        end_widths = tuple(_median(width[sl][both[sl]]) if both[sl].any() else 0.0
-                           for sl in (slice(tip, tip + span), slice(m - tip - span, m - tip)))
+        end_levels, end_widths = [np.nan, np.nan], [0.0, 0.0]
+        for e, sl in enumerate((slice(tip, tip + span), slice(m - tip - span, m - tip))):
+            if both[sl].any():
+                end_levels[e] = _median(peak[sl][both[sl]])
+                end_widths[e] = _median(width[sl][both[sl]])
+        end_levels, end_widths = tuple(end_levels), tuple(end_widths)
         c_both = 0.5 * (top + bot)
         # a lone edge implies the centre half the expected width inside it (spread: wider than h)
         c_top = top - 0.5 * w_exp

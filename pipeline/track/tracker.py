@@ -841,7 +841,8 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
             # --- contact phase
             rec_phase[i] = "contact"
             vel_c = contact_velocity(prev_contacts, prev2_contacts)
-            cr = measure_contacts(F, state.nodes, _face_half(hint, state), rim if rim else 0.8, s_mid, seed, r_est,
+            face_half = _face_half(hint, state)
+            cr = measure_contacts(F, state.nodes, face_half, rim if rim else 0.8, s_mid, seed, r_est,
                                   s.contact_offsets_px, s.outlier_sigma, prev_contacts, velocity=vel_c,
                                   held=any(hold.held), measured=state.measured)
             n_contact += 1
@@ -862,7 +863,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
                 fused = []
                 for k, sk in enumerate((cr.s_left, cr.s_right)):
                     last = 0.0 if prev2_contacts is None else abs(prev_contacts[k] - prev2_contacts[k])
-                    slope = crossing_slope(cr.circle, state.nodes, _face_half(hint, state), sk)
+                    slope = crossing_slope(cr.circle, state.nodes, face_half, sk)
                     fused.append(fuse_with_prediction(sk, pred_c[k], slope, max(PREDICTION_SIGMA_PX, last)))
                 cr.s_left, cr.s_right = fused
             cont[i] = cr
