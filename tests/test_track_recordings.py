@@ -66,7 +66,30 @@ def test_contact_lines_every_frame_after_impact(tracked):
                 f.contact_right_mm[after] - g.contact_right_mm[after]] / sc.mm_per_px
     assert np.sqrt(np.mean(err ** 2)) < 1.0
     assert abs(res.summary["spreading_max_mm"] / truth["spreading_max_mm"] - 1) < 0.01
+    assert not any("no contact lines found" in w for w in res.summary["warnings"])
     assert abs(res.summary["impact_position_mm"] - truth["impact_position_mm"]) / sc.mm_per_px < 1.0
+
+
+def test_frames_after_impact_without_contact_lines_are_warned_about(monkeypatch):
+    """A frame after impact whose contact lines cannot be measured is named in a warning, and its
+    contact columns are empty (not silently missing)."""
+    import pipeline.track.tracker as tracker
+    sc = Scenario(n_frames=40)
+    frames = list(render_frames(sc, Optics(), seed=7))
+    measure, calls = tracker.measure_contacts, []
+
+    def failing_on_two_frames(*args, **kwargs):
+        calls.append(None)
+        return None if len(calls) in (6, 7) else measure(*args, **kwargs)
+
+    monkeypatch.setattr(tracker, "measure_contacts", failing_on_two_frames)
+    res = track_frames(frames, fps=sc.fps, strip_length_mm=sc.strip_length_mm, mm_per_px=sc.mm_per_px)
+    f = res.frames.set_index("frame")
+    empty = [int(k) for k in f.index[(f.phase == "contact") & f.contact_left_mm.isna()]]
+    assert len(empty) == 2 and empty[1] == empty[0] + 1
+    assert f.loc[empty, ["contact_right_mm", "spreading_mm"]].isna().all().all()
+    said = [w for w in res.summary["warnings"] if "no contact lines found" in w]
+    assert len(said) == 1 and f"frames: {empty[0]}, {empty[1]})" in said[0]
 
 
 def test_centreline_every_frame_and_length(tracked):

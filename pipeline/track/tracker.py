@@ -960,6 +960,13 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
         row["strip_observed"] = strip_obs[i]
         out_rows.append(row)
     frames_df = pd.DataFrame(out_rows)
+    # frames after impact without contact lines (their spreading left empty): said, not silent
+    no_contact = [i for i in range(first, n) if i > t_imp and usable[i] and not np.isfinite(sl[i])]
+    if no_contact:
+        warnings.append(f"no contact lines found in {len(no_contact)} frame(s) after impact (first: frame "
+                        f"{no_contact[0]}; frames: {', '.join(str(k) for k in no_contact[:20])}"
+                        f"{' ...' if len(no_contact) > 20 else ''}): contact_left_mm, contact_right_mm and "
+                        f"spreading_mm are empty there")
     # contact frames between the predicted and the fitted impact
     delta = sr - sl
     wet = np.isfinite(delta)
