@@ -533,6 +533,38 @@ def test_frontlit_look():
     assert ix - 60 < -5 and iy - 60 < -5                              # highlight up and left
 
 
+def test_clear_drop_bright_rim_look():
+    """A clear drop front-lit (rim_level): the rim's level within rim_width R of the free surface,
+    the body's beyond it, the background outside, for the falling disc and for the liquid on the
+    strip (its rim along the arc, not along the wetted strip)."""
+    sc = Scenario(impact_frame=20.0, drop_radius_mm=1.0)
+    op = CLEAN.replace(lighting="frontlit", drop_level=0.2, rim_level=0.7, rim_width=0.1, spot_size=0.1)
+    r = Renderer(sc, op)
+    img = r.ideal(10)
+    cx, cy = _to_px(sc, sc.drop_center_mm(10 / sc.fps))
+    R = sc.drop_radius_mm / sc.mm_per_px                          # 50 px: the rim is 5 px wide
+    for ang in np.deg2rad([0.0, 60.0, 120.0, 180.0, 270.0]):     # (the highlight lies up-left, at 135)
+        at = lambda rho: float(map_coordinates(img, [[cy + rho * math.sin(ang)], [cx + rho * math.cos(ang)]],
+                                               order=1)[0])
+        assert at(R - 2.5) == pytest.approx(0.7, abs=0.01)        # the rim
+        assert at(R - 8.0) == pytest.approx(0.2, abs=0.01)        # the body
+        assert at(R + 2.0) == pytest.approx(op.background_level, abs=0.01)
+    # on the strip: the liquid's rim follows its free surface down to the contact lines
+    k = 60
+    drop, _ = r.shapes(k / sc.fps)
+    arc = drop.outline
+    lv = r.levels(k)
+    c = np.mean(arc, axis=0)
+    for p in arc[len(arc) // 8:: len(arc) // 4][:3]:              # points along the arc, off its ends
+        inward = (c - p) / np.hypot(*(c - p))
+        q = p + 0.5 * op.rim_width * drop.r_eq * inward
+        assert lv[int(round(q[1])), int(round(q[0]))] == pytest.approx(0.7, abs=0.02)
+    with pytest.raises(ParameterError, match="rim_width"):
+        Optics(rim_width=0.0)
+    with pytest.raises(ParameterError, match="rim_level"):
+        Optics(rim_level=-0.1)
+
+
 def test_uneven_illumination_and_dust():
     sc = Scenario(n_frames=10, impact_frame=8.0)
     op = CLEAN.replace(vignetting=0.3)

@@ -79,6 +79,26 @@ def test_synth_high_depth_no_scale_reflective(tmp_path):
         assert f.dtype == np.uint16 and rec.bit_depth == 16 and f.max() > 4096
 
 
+def test_synth_clear_drop_options_reach_the_frames(tmp_path):
+    """--rim-level / --drop-level: the falling drop's outline ring is brighter than its body."""
+    out = tmp_path / "clear"
+    rc = main(["synth", "--out", str(out) + "/", "--frames", "14", "--lighting", "frontlit", "--noise", "0",
+               "--drop-level", "0.2", "--rim-level", "0.8", "--rim-width", "0.1", "--spot-size", "0.1"])
+    assert rc == 0
+    truth = json.loads((tmp_path / "clear.truth.json").read_text())
+    tf = pd.read_csv(tmp_path / "clear.truth_frames.csv")
+    with open_recording(out) as rec:
+        f = rec.get_frame(3).astype(float) / 255
+    row = tf[tf.frame == 3].iloc[0]
+    col0, row0 = truth["origin_px"]
+    mpp = json.loads((tmp_path / "clear.json").read_text())["mm_per_px"]
+    cx, cy = col0 + row.drop_x_mm / mpp, row0 - row.drop_z_mm / mpp
+    r = row.drop_radius_mm / mpp
+    ring = f[int(round(cy + r - 0.05 * r)), int(round(cx))]      # the bottom of the rim
+    body = f[int(round(cy + 0.5 * r)), int(round(cx))]
+    assert ring > 0.6 and abs(body - 0.2) < 0.05
+
+
 def test_synth_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys):
     out = tmp_path / "bad.avi"
     rc = main(["synth", "--out", str(out), "--radius-mm", "-1"])

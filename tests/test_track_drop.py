@@ -438,3 +438,31 @@ def test_rim_level_is_not_biased_up_by_noise():
     rims = [ray_edges((base + rng.normal(0, 0.1, base.shape)).astype(np.float32), 150.3, 100.2, 35.0, 128,
                       0.25)[3] for _ in range(20)]
     assert abs(np.mean(rims) - 1.0) < 0.006
+
+
+@pytest.mark.parametrize("rim_px,sigma", [(2.0, 0.7), (3.0, 0.9)])
+def test_steepest_fall_of_a_blurred_narrow_rim_is_its_edge(rim_px, sigma):
+    """A narrow bright rim (level 1, rim_px wide) over a dim body (0.25), blurred (Gaussian sigma):
+    the blur lowers its peak, so the half-way crossing of the peak lies outside the edge; the
+    steepest point of the fall lies within 0.05 px of the edge over sub-sample phases (0.045 px
+    for a 2 px rim at sigma 0.7, 0.015 px for 3 px at 0.9), under 0.4 of the crossing's 0.09-0.12
+    px outside it.  A plain blurred step: both at the edge."""
+    from scipy.special import ndtr
+    from pipeline.track.image import steepest_fall
+    step = 0.25
+    for phase in np.linspace(0.0, step, 5, endpoint=False):
+        radii = np.arange(20.0, 40.0, step) + phase
+        edge = 30.0
+        rim = (ndtr((edge - radii) / sigma) - ndtr((edge - rim_px - radii) / sigma)
+               + 0.25 * ndtr((edge - rim_px - radii) / sigma))
+        step_edge = ndtr((edge - radii) / sigma)
+        for prof, narrow in ((rim, True), (step_edge, False)):
+            mid = 0.5 * prof.max()
+            jb = int(np.flatnonzero((prof[:-1] >= mid) & (prof[1:] < mid))[-1])
+            r0 = radii[jb] + (prof[jb] - mid) / (prof[jb] - prof[jb + 1]) * step
+            r1 = steepest_fall(prof.astype(np.float32), radii, jb, r0, step)
+            if narrow:
+                assert r0 - edge > 0.09
+                assert abs(r1 - edge) < min(0.05, 0.4 * (r0 - edge))
+            else:
+                assert abs(r0 - edge) < 0.002 and abs(r1 - edge) < 0.002

@@ -20,6 +20,12 @@ POINTS = [
     ("frontlit + vignetting 0.4", "fold-open"),
     # 11 % of the strip's level a pixel: the rest line placed with the thickness had broken off
     ("frontlit + noise 4 %", "fold-open"),
+    # a clear drop seen as a bright rim round a dim body: R had been +0.52 % (the rim's half-level
+    # crossing, on a peak the blur lowers, lies outside the outline), and the wrap lost its contact
+    # lines in 26 frames (rays through the dim body into the wet zone were taken to have left the liquid)
+    ("frontlit clear drop (bright rim)", "flat"),
+    ("frontlit clear drop (bright rim)", "fold-open"),
+    ("frontlit clear drop (bright rim)", "fold-encapsulated"),
     ("no support", "fold-open"),
     ("dust 10", "fold-open"),
     ("vignetting 0.4", "flat"),
@@ -96,6 +102,8 @@ def test_grid_points_are_what_they_say():
     assert sc.final_state_truth == "encapsulated"
     sc, op = grid_point("no scale", "flat")
     assert not sc.scale_given
+    sc, op = grid_point("frontlit clear drop (bright rim)", "fold-open")
+    assert (op.lighting, op.rim_level, op.drop_level) == ("frontlit", 0.7, 0.25)
     assert set(c for c, _ in POINTS) <= set(GRID_CONDITIONS)
 
 

@@ -20,7 +20,8 @@ _SCENARIO_OPTS = {
 _OPTICS_OPTS = {
     "lighting": "lighting", "noise": "noise", "blur_px": "defocus_px", "exposure": "exposure",
     "bit_depth": "bit_depth", "support": "support", "dust": "dust", "vignetting": "vignetting",
-    "jpeg_quality": "jpeg_quality", "gradient": "gradient_x",
+    "jpeg_quality": "jpeg_quality", "gradient": "gradient_x", "drop_level": "drop_level",
+    "rim_level": "rim_level", "rim_width": "rim_width", "spot_size": "spot_size",
 }
 
 
@@ -85,6 +86,13 @@ def register(sub) -> None:
     o.add_argument("--vignetting", type=float, help="relative darkening at the corners")
     o.add_argument("--gradient", type=float, help="relative illumination change across the width")
     o.add_argument("--jpeg-quality", type=int, help="JPEG-compress every frame (1..100, 8 bit)")
+    o.add_argument("--drop-level", type=float, help="grey level of the drop's body, fraction of the range")
+    o.add_argument("--rim-level", type=float,
+                   help="a bright rim along the drop's free surface at this level (a clear drop front-lit "
+                        "against a dark background; use a low --drop-level)")
+    o.add_argument("--rim-width", type=float, help="the rim's width, fraction of the drop's radius")
+    o.add_argument("--spot-size", type=float,
+                   help="refraction spot (backlit) or highlight (front-lit) size, fraction of the radius")
     w = p.add_argument_group("writer options (see docs/io.md)")
     w.add_argument("--codec", help="AVI codec, e.g. mjpg (lossy)")
     w.add_argument("--quality", type=int, help="lossy quality of the writer")

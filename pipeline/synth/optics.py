@@ -39,6 +39,13 @@ class Optics:
         Peak level of the refraction spot (backlit) or the specular highlight (front-lit).
     spot_size : float
         Gaussian sigma of the spot, as a fraction of the drop's equivalent radius.
+    rim_level : float or None
+        Level of a bright rim just inside the drop's free surface, as a clear
+        drop front-lit against a dark background shows (the light its surface
+        reflects at grazing angles), over a body nearly as dark as the
+        background (set ``drop_level`` low); None: no rim.
+    rim_width : float
+        Width of that rim, as a fraction of the drop's equivalent radius.
     support : {"dark", "reflective", "none"}
         The band below the support surface: uniform, a mirror showing the drop
         and strip reflected, or absent.
@@ -74,6 +81,8 @@ class Optics:
     drop_level: float | None = None
     spot_level: float | None = None
     spot_size: float = 0.3
+    rim_level: float | None = None
+    rim_width: float = 0.06
     strip_level: float | None = None
     support_level: float | None = None
     support: str = "dark"
@@ -116,6 +125,13 @@ class Optics:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
                 raise ParameterError(f"{name} must be in [{lo}, {hi}], got {v!r}", source=src)
+        if self.rim_level is not None and not (isinstance(self.rim_level, (int, float))
+                                               and math.isfinite(self.rim_level) and 0.0 <= self.rim_level <= 2.0):
+            raise ParameterError(f"rim_level must be in [0, 2] (fraction of the range) or None, got "
+                                 f"{self.rim_level!r}", source=src)
+        if not (isinstance(self.rim_width, (int, float)) and math.isfinite(self.rim_width)
+                and 0.0 < self.rim_width <= 0.5):
+            raise ParameterError(f"rim_width must be in (0, 0.5], got {self.rim_width!r}", source=src)
         if self.spot_size <= 0:
             raise ParameterError("spot_size must be > 0", source=src)
         if self.bit_depth not in (8, 12, 16):

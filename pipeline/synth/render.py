@@ -15,6 +15,7 @@ from typing import Iterator
 
 import cv2
 import numpy as np
+from scipy.spatial import cKDTree
 
 from pipeline.synth.geometry import Cap, offset_curve
 from pipeline.synth.optics import Optics
@@ -27,9 +28,9 @@ _SEED_DUST = 0x5EED
 class _Shape:
     """One painted object at one instant: a disc or a polygon (px), and its level law."""
 
-    __slots__ = ("disc", "poly", "center", "r_eq", "parts")
+    __slots__ = ("disc", "poly", "center", "r_eq", "parts", "outline")
 
-    def __init__(self, disc=None, poly=None, center=None, r_eq=None, parts=None):
+    def __init__(self, disc=None, poly=None, center=None, r_eq=None, parts=None, outline=None):
         self.disc = disc          # (cx, cy, r) px or None
         self.poly = poly          # (n, 2) px or None
         self.center = center      # (2,) px: centre of the spot law
@@ -37,6 +38,9 @@ class _Shape:
         # polygons painted as their union (a strip whose parts overlap in the view: the even-odd
         # fill of one polygon would leave the overlap empty); None: ``poly`` alone
         self.parts = parts
+        # a liquid's free surface (the polygon's side that is not the wetted strip), (n, 2) px, at
+        # most 0.3 px apart; a disc's is its circle
+        self.outline = outline
 
     def points(self) -> np.ndarray:
         if self.disc is not None:
@@ -52,7 +56,8 @@ class _Shape:
         disc = None if self.disc is None else (self.disc[0], 2 * y_mirror - self.disc[1], self.disc[2])
         return _Shape(disc=disc, poly=None if self.poly is None else m(self.poly)[::-1].copy(),
                       center=None if self.center is None else m(self.center), r_eq=self.r_eq,
-                      parts=None if self.parts is None else [m(p)[::-1].copy() for p in self.parts])
+                      parts=None if self.parts is None else [m(p)[::-1].copy() for p in self.parts],
+                      outline=None if self.outline is None else m(self.outline))
 
     def patch(self, shape, offset):
         """((i0, i1, j0, j1), coverage) in window coordinates, or None."""
@@ -153,7 +158,7 @@ class Renderer:
         poly = self.to_px(poly_mm)
         center = self.to_px(cap.centroid(max_step=0.5 / self.k))
         r_eq = math.sqrt(cap.area / math.pi) * self.k
-        return _Shape(poly=poly, center=center, r_eq=r_eq)
+        return _Shape(poly=poly, center=center, r_eq=r_eq, outline=self.to_px(arc))
 
     # ---------------------------------------------------------------- painting
     def _drop_level(self, shape: _Shape, win, offset, scale: float = 1.0, mirrored: bool = False) -> np.ndarray:
@@ -169,7 +174,19 @@ class Renderer:
             cx, cy = cx - d, (cy + d if mirrored else cy - d)
             sig = 0.4 * op.spot_size * shape.r_eq
         g = np.exp(-((j - cx) ** 2 + (i - cy) ** 2) / (2.0 * sig * sig))
-        return scale * (op.drop_level + (op.spot_level - op.drop_level) * g)
+        body = op.drop_level
+        if op.rim_level is not None:
+            # the rim: within rim_width R_eq of the free surface (1 px anti-aliasing ramp)
+            w = op.rim_width * shape.r_eq
+            if shape.disc is not None:
+                d = shape.disc[2] - np.hypot(j - shape.disc[0], i - shape.disc[1])
+            else:
+                ii, jj = np.broadcast_arrays(i, j)
+                d, _ = cKDTree(shape.outline).query(np.column_stack([jj.ravel(), ii.ravel()]),
+                                                    distance_upper_bound=w + 1.0)
+                d = np.minimum(d, w + 1.0).reshape(ii.shape)
+            body = body + (op.rim_level - body) * np.clip(w - d + 0.5, 0.0, 1.0)
+        return scale * (body + (op.spot_level - body) * g)
 
     @staticmethod
     def _paint(L: np.ndarray, patch, level, within: np.ndarray | None = None) -> None:

@@ -23,7 +23,7 @@ from numba import njit
 from scipy.spatial import cKDTree
 
 from pipeline.track.drop import fit_circle_robust
-from pipeline.track.image import bilinear_at, bilinear_inside, clamp, ray_directions, sample
+from pipeline.track.image import bilinear_at, bilinear_inside, clamp, ray_directions, sample, steepest_fall
 from pipeline.track.strip import MENISCUS_PX, _arc_length, _tangents_normals, arc_length, tangents_normals
 
 
@@ -65,7 +65,8 @@ class ContactResult:
 
 def outline_rays(feature: np.ndarray, seed: tuple[float, float], radius: float, level: float,
                  band: np.ndarray, n_rays: int = 128, step: float = 0.35, clearance: float = 1.5,
-                 reach: float | None = None, from_outside: bool = False) -> np.ndarray:
+                 reach: float | None = None, from_outside: bool = False,
+                 liquid: float | None = None, steepest: bool = False) -> np.ndarray:
     """Sub-pixel points of the drop's free surface along rays from an inner point.
 
     Each ray is scanned from outside inwards (a bright refraction spot inside
@@ -98,6 +99,17 @@ def outline_rays(feature: np.ndarray, seed: tuple[float, float], radius: float, 
         surface (a meniscus between two arms of a wrapping strip): the edge
         on each ray is its outermost rise through ``level`` (air to liquid)
         before the strip band.
+    liquid : float, optional
+        The level above which a ray is still in the liquid where it meets the
+        strip band (dropped; from outside: at or below it, still in the air);
+        default ``level``.  Lower where the drop is seen
+        as a bright rim round a dim body (a clear drop front-lit against a
+        dark background): a ray through that body into the wet zone is
+        otherwise taken to have left the liquid, and a highlight's rim inside
+        is taken for the outline.
+    steepest : bool
+        Each edge moved to the steepest point of the fall near the crossing
+        (:func:`pipeline.track.image.steepest_fall`; a narrow bright rim).
 
     Returns
     -------
@@ -109,8 +121,10 @@ def outline_rays(feature: np.ndarray, seed: tuple[float, float], radius: float, 
     # the kernel finds falls through the level going outwards; from outside, a rise is a fall of
     # the negated profile
     mask, bx, by = (band.mask, band.x0, band.y0) if isinstance(band, Band) else (band, 0, 0)
+    sign = -1.0 if from_outside else 1.0
+    inside = level if liquid is None else min(float(liquid), float(level))
     r = _rays_kernel(feature, float(seed[0]), float(seed[1]), cos_a, sin_a, mask, int(bx), int(by), float(level),
-                     radii, float(step), int(np.ceil(clearance / step)), -1.0 if from_outside else 1.0)
+                     radii, float(step), int(np.ceil(clearance / step)), sign, float(inside), bool(steepest))
     ok = np.isfinite(r)
     return np.column_stack([seed[0] + cos_a[ok] * r[ok], seed[1] + sin_a[ok] * r[ok]])
 
@@ -121,14 +135,16 @@ def ray_reach(radius: float, reach: float | None = None) -> float:
 
 
 @njit(cache=True)
-def _rays_kernel(feature, sx, sy, cos_a, sin_a, band, bx, by, level, radii, step, clear_i, sign):
+def _rays_kernel(feature, sx, sy, cos_a, sin_a, band, bx, by, level, radii, step, clear_i, sign, inside, steepest):
     """Outermost edge on each ray before it meets the strip band (see :func:`outline_rays`).
 
     Each ray is sampled (bilinear, ``sign`` times the feature) only up to
     where it meets the band.  A ray that leaves the image anywhere along its
     length is dropped.  ``band`` covers the frame's pixels from (bx, by) on
-    (none beyond it).  Returns the edge's distance from the seed per ray,
-    NaN where none.
+    (none beyond it).  A ray at or above ``inside`` (times ``sign``) where it
+    meets the band is still where it started (in the liquid; from outside,
+    in the air) and is dropped.  Returns the
+    edge's distance from the seed per ray, NaN where none.
     """
     n = cos_a.size
     k = radii.size
@@ -137,6 +153,7 @@ def _rays_kernel(feature, sx, sy, cos_a, sin_a, band, bx, by, level, radii, step
     out = np.full(n, np.nan)
     prof = np.empty(k)
     lvl = sign * level
+    ins = sign * inside
     for i in range(n):
         # the image is convex: the ray lies inside it when both its ends do
         x_a, y_a = sx + cos_a[i] * radii[0], sy + sin_a[i] * radii[0]
@@ -159,7 +176,7 @@ def _rays_kernel(feature, sx, sy, cos_a, sin_a, band, bx, by, level, radii, step
                 break
         # transitions j -> j + 1 from at/above the level to below it, j < jb - clear_i, outermost first
         jmax = min(jb - clear_i - 1, k - 2)
-        if jmax < 0 or prof[jmax + 1] >= lvl:
+        if jmax < 0 or prof[jmax + 1] >= ins:
             # dark where the ray meets the strip (or ends): it never leaves the liquid into the air
             # before the strip (a strip in front of the drop, the wet zone); a fall further in is
             # the bright refraction spot's rim, not the outline
@@ -172,6 +189,8 @@ def _rays_kernel(feature, sx, sy, cos_a, sin_a, band, bx, by, level, radii, step
                     den = 1e-9
                 f = min(max((p0 - lvl) / den, 0.0), 1.0)
                 out[i] = radii[j] + f * step
+                if steepest:
+                    out[i] = steepest_fall(prof[:jmax + 2], radii[:jmax + 2], j, out[i], step)
                 break
     return out
 
@@ -353,13 +372,16 @@ def hold_jumps(new: tuple[float, float], prev: tuple[float, float], max_jump: fl
 
 
 def run_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, level: float,
-                 offsets: tuple, s_mid: float) -> tuple[float, float] | None:
+                 offsets: tuple, s_mid: float, edge_level: float | None = None) -> tuple[float, float] | None:
     """Contact lines from the dark run just above the face, extrapolated to it.
 
     For each offset d, the run of nodes where the feature map at
     ``node + (half + d) q`` exceeds ``level`` and that contains ``s_mid`` gives
     two sub-pixel ends; a straight line through the ends against d is
-    extrapolated to d = 0 (the face).
+    extrapolated to d = 0 (the face).  With ``edge_level`` above ``level`` (a
+    drop seen as a bright rim round a dimmer body: ``level`` finds the body),
+    each end is the outermost crossing of ``edge_level`` within 3 nodes of it,
+    the outline's level, where there is one.
     """
     s = arc_length(nodes)
     _, q = tangents_normals(nodes)
@@ -387,13 +409,23 @@ def run_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, level: flo
         if a == 0 or b == s.size - 1:
             continue
 
-        def cross(i0, i1):
-            v0, v1 = v[i0] - level, v[i1] - level
+        def cross(i0, i1, lv=level):
+            v0, v1 = v[i0] - lv, v[i1] - lv
             f = v0 / (v0 - v1) if v0 != v1 else 0.5
             return s[i0] + f * (s[i1] - s[i0])
 
-        ls.append(cross(a - 1, a))
-        rs.append(cross(b, b + 1))
+        left, right = cross(a - 1, a), cross(b, b + 1)
+        if edge_level is not None and edge_level > level:
+            for i in range(a, min(a + 3, b + 1)):
+                if v[i] > edge_level:
+                    left = cross(i - 1, i, edge_level)
+                    break
+            for i in range(b, max(b - 3, a - 1), -1):
+                if v[i] > edge_level:
+                    right = cross(i, i + 1, edge_level)
+                    break
+        ls.append(left)
+        rs.append(right)
         ds.append(d)
     if not ds:
         return None
@@ -415,7 +447,8 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
                      s_mid: float, seed: tuple[float, float], radius: float, offsets: tuple,
                      outlier_sigma: float = 3.0, prev: tuple[float, float] | None = None,
                      velocity: tuple[float, float] | None = None, held: bool = False,
-                     measured: np.ndarray | None = None) -> ContactResult | None:
+                     measured: np.ndarray | None = None, body_level: float | None = None,
+                     steepest: bool = False) -> ContactResult | None:
     """Contact lines of one frame after impact (not yet held against jumps: see :class:`ContactHold`).
 
     The crossings of the free-surface circle with the wet face (the
@@ -455,6 +488,16 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
         Nodes of the centreline placed from this frame's image (the rest
         inferred): where the rays see too little free surface, they are cast
         again past the inferred dry nodes.
+    body_level : float, optional
+        Feature level of the liquid's body where it is dimmer than its rim
+        (:func:`pipeline.track.drop.body_level`; a clear drop front-lit
+        against a dark background, seen as a bright rim): what lies above
+        half of it is liquid (rays into the wet zone, the dark run above the
+        face, the seeds), while the outline stays at half the rim's level.
+        None: the rim's level.
+    steepest : bool
+        The outline's points at the steepest point of each ray's fall, not at
+        the half-level crossing (see :func:`outline_rays`).
 
     Returns
     -------
@@ -465,6 +508,8 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
     """
     h, w = feature.shape
     level = 0.5 * rim_level
+    # what lies above liquid is the liquid (the drop's body); the outline is the crossing of level
+    liquid = level if body_level is None else 0.5 * min(float(body_level), float(rim_level))
     v = (0.0, 0.0) if velocity is None else velocity
     s_all = arc_length(nodes)
     _, q = tangents_normals(nodes)
@@ -478,7 +523,7 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
             off = np.array([[half + 2.5], [-(half + 2.5)]])
             d = dry.nonzero()[0]
             both = sample(feature, nodes[d, 0] + off * q[d, 0], nodes[d, 1] + off * q[d, 1], fill=0.0)
-            inc[d[(both > level).all(axis=0)]] = False
+            inc[d[(both > liquid).all(axis=0)]] = False
     reach = None
     if prev is not None:
         # the spread drop's free surface runs out to the contact lines, far beyond 1.9 R once the
@@ -494,7 +539,7 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
     # the band is drawn only where the seed's rays run; other seeds (rarely) take the whole frame's
     band = strip_band((h, w), nodes, inc, half, window=(seed[0], seed[1], ray_reach(radius, reach)))
     full = None
-    pts = outline_rays(feature, seed, radius, level, band, reach=reach)
+    pts = outline_rays(feature, seed, radius, level, band, reach=reach, liquid=liquid, steepest=steepest)
     if pts.shape[0] < 12 and prev is not None:
         # the seed sees no free surface: the drop pinched into a ball above a strip closing round
         # its lower part (from the body below, every ray meets the wet zone), and the strip's dry
@@ -502,12 +547,12 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
         # Rays again, from the mouth of the wet zone (beyond the chord between the last contact
         # lines) as well, past the inferred dry nodes (guesses, not the strip seen)
         past = None if measured is None else strip_band((h, w), nodes, inc & ~(dry & ~measured), half)
-        mouth = mouth_seed(feature, nodes, face, s_all, prev, level)
+        mouth = mouth_seed(feature, nodes, face, s_all, prev, liquid)
         if mouth is not None:
             full = strip_band((h, w), nodes, inc, half)
         trials = [(seed, past), (mouth, full), (mouth, past)]
         for sd, bd in [(sd, bd) for sd, bd in trials if sd is not None and bd is not None]:
-            pts_m = outline_rays(feature, sd, radius, level, bd, reach=reach)
+            pts_m = outline_rays(feature, sd, radius, level, bd, reach=reach, liquid=liquid, steepest=steepest)
             if pts_m.shape[0] > pts.shape[0]:
                 pts, seed = pts_m, sd
     circle = None
@@ -522,7 +567,7 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
         # (concave: the seed outside the circle and the circle's centre in the air; a small convex cap
         # on top of the drop can also leave the seed outside its circle, but its centre is in the liquid)
         if np.isfinite(cr) and cr < 20 * radius and np.hypot(seed[0] - cx, seed[1] - cy) > cr and \
-                float(sample(feature, np.array([cx]), np.array([cy]), fill=1.0)[0]) < level:
+                float(sample(feature, np.array([cx]), np.array([cy]), fill=1.0)[0]) < liquid:
             # a concave free surface (the meniscus between the upright arms of a wrapping strip):
             # from the seed below it the rays see only the arc facing the seed (between its tangents,
             # ~80 degrees), so the contact lines are an extrapolation of that arc by ~60 degrees on
@@ -531,7 +576,7 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
             # along its normals, out to the contact lines: the crossings become interpolations.
             if full is None:
                 full = strip_band((h, w), nodes, inc, half)
-            pts_c = outline_rays(feature, (cx, cy), cr, level, full, from_outside=True)
+            pts_c = outline_rays(feature, (cx, cy), cr, level, full, from_outside=True, liquid=liquid, steepest=steepest)
             if pts_c.shape[0] >= 12:
                 c2 = fit_circle_robust(pts_c[:, 0], pts_c[:, 1], outlier_sigma)
                 if np.isfinite(c2[2]) and c2[2] < 20 * radius and np.hypot(seed[0] - c2[0], seed[1] - c2[1]) > c2[2]:
@@ -549,7 +594,7 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
                 # the run is measured where the circle alone is not trusted: no prediction yet, a
                 # side held, or a crossing off its prediction by more than CROSSCHECK_PX
                 if prev is None or held or any(abs(pair[k] - prev[k] - v[k]) > CROSSCHECK_PX for k in range(2)):
-                    run = run_contacts(feature, nodes, half, level, offsets, s_mid)
+                    run = run_contacts(feature, nodes, half, liquid, offsets, s_mid, level)
                     run_done = True
                 if run is not None:
                     for k in range(2):
@@ -566,7 +611,7 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
         centroid = (float(free[:, 0].mean()), float(free[:, 1].mean()))
     if result is None:
         if not run_done:
-            run = run_contacts(feature, nodes, half, level, offsets, s_mid)
+            run = run_contacts(feature, nodes, half, liquid, offsets, s_mid, level)
         if run is None:
             return None
         result = ContactResult(run[0], run[1], circle, None, "run")
@@ -574,7 +619,7 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
     result.seed = centroid
     if circle is not None and result.method != "run":
         cx, cy = circle[0], circle[1]
-        if float(sample(feature, np.array([cx]), np.array([cy]), fill=0.0)[0]) > level:
+        if float(sample(feature, np.array([cx]), np.array([cy]), fill=0.0)[0]) > liquid:
             # on the liquid's side of the wet face (its nearest wet node: a dry arm hidden inside the
             # silhouette may pass nearer, either way round)
             wet_i = np.flatnonzero((s_all >= result.s_left) & (s_all <= result.s_right))

@@ -20,7 +20,7 @@ import numpy as np
 from numba import njit
 from skimage.filters import threshold_otsu
 
-from pipeline.track.image import bilinear_at, ray_directions
+from pipeline.track.image import bilinear_at, ray_directions, steepest_fall
 
 
 @dataclass
@@ -279,7 +279,7 @@ def rough_drop(feature: np.ndarray, allowed: np.ndarray, min_radius_px: float = 
 
 
 def ray_edges(feature: np.ndarray, xc: float, yc: float, r: float, n_rays: int, step: float,
-              blocked: np.ndarray | None = None, rim_level: float | None = None
+              blocked: np.ndarray | None = None, rim_level: float | None = None, steepest: bool = False
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, bool]:
     """Sub-pixel outline points of a dark disc along rays from a centre.
 
@@ -295,6 +295,10 @@ def ray_edges(feature: np.ndarray, xc: float, yc: float, r: float, n_rays: int, 
         Zones a ray's outer part must not touch (strip, support, reflection).
     rim_level : float, optional
         The drop's feature level just inside its outline; estimated when None.
+    steepest : bool
+        Each edge moved from the half-level crossing to the steepest point of
+        the fall near it (:func:`pipeline.track.image.steepest_fall`): for a
+        drop seen as a narrow bright rim round a dim body.
 
     Returns
     -------
@@ -314,7 +318,7 @@ def ray_edges(feature: np.ndarray, xc: float, yc: float, r: float, n_rays: int, 
     blk = blocked if has_blocked else np.zeros((1, 1), bool)
     ok, re, rim, clipped = _ray_edges_kernel(feature, float(xc), float(yc), ca, sa, radii,
                                              float(r), float(step), blk, has_blocked,
-                                             np.nan if rim_level is None else float(rim_level))
+                                             np.nan if rim_level is None else float(rim_level), bool(steepest))
     return xc + ca[ok] * re, yc + sa[ok] * re, ang[ok], float(rim), bool(clipped)
 
 
@@ -324,7 +328,7 @@ RIM_SMOOTH_PX = 1.0
 
 
 @njit(cache=True)
-def _ray_edges_kernel(feature, xc, yc, ca, sa, radii, r, step, blocked, has_blocked, rim_level):
+def _ray_edges_kernel(feature, xc, yc, ca, sa, radii, r, step, blocked, has_blocked, rim_level, steepest):
     """The rays of :func:`ray_edges`: (indices of the rays with an edge, edge radii, rim level,
     clipped); no rays (empty indices) when fewer than 6 are usable."""
     h, w = feature.shape
@@ -415,12 +419,36 @@ def _ray_edges_kernel(feature, xc, yc, ca, sa, radii, r, step, blocked, has_bloc
             den = 1e-9
         ok[q] = True
         re[q] = radii[jb] + min(max((p0 - mid) / den, 0.0), 1.0) * step
+        if steepest:
+            re[q] = steepest_fall(prof[i], radii, jb, re[q], step)
     return rows[ok], re[ok], rim_level, clipped
+
+
+#: a drop whose body (next to its lower outline) lies below this fraction of its rim's level is a
+#: bright rim round a dim body (a clear drop front-lit against a dark background): see body_level
+DIM_BODY = 0.8
+
+
+def body_level(feature: np.ndarray, circle: Circle) -> float:
+    """The drop's feature level in its lower part, inside its rim: the median over 0.45-0.8 of the
+    radius, 20-160 degrees below the horizontal (where the liquid meets the strip after impact;
+    a backlit drop's refraction spot and a front-lit one's highlight lie nearer the centre or above).
+    """
+    rr = circle.r * np.linspace(0.45, 0.8, 8)[:, None]
+    a = np.deg2rad(np.linspace(20.0, 160.0, 29))[None, :]
+    x = (circle.x + rr * np.cos(a)).ravel()
+    y = (circle.y + rr * np.sin(a)).ravel()
+    h, w = feature.shape
+    ok = (x >= 0) & (x <= w - 1) & (y >= 0) & (y <= h - 1)
+    if not ok.any():
+        return float("nan")
+    return float(np.median([bilinear_at(feature, xi, yi, np.float32(0.0)) for xi, yi in zip(x[ok], y[ok])]))
 
 
 def fit_drop(feature: np.ndarray, guess: tuple[float, float, float], n_rays: int = 128,
              step: float = 0.25, iterations: int = 2, outlier_sigma: float = 3.0,
-             blocked: np.ndarray | None = None, rim_level: float | None = None) -> Circle | None:
+             blocked: np.ndarray | None = None, rim_level: float | None = None,
+             steepest: bool = False) -> Circle | None:
     """Sub-pixel circle fit of the drop's outline.
 
     Parameters
@@ -435,6 +463,8 @@ def fit_drop(feature: np.ndarray, guess: tuple[float, float, float], n_rays: int
     rim_level : float, optional
         Known rim level of the drop (keeps the edge definition the same in
         every frame).
+    steepest : bool
+        Edges at the steepest point of each ray's fall (see :func:`ray_edges`).
 
     Returns
     -------
@@ -443,7 +473,7 @@ def fit_drop(feature: np.ndarray, guess: tuple[float, float, float], n_rays: int
     xc, yc, r = guess
     circ = None
     for _ in range(iterations):
-        ex, ey, _, rim, clipped = ray_edges(feature, xc, yc, r, n_rays, step, blocked, rim_level)
+        ex, ey, _, rim, clipped = ray_edges(feature, xc, yc, r, n_rays, step, blocked, rim_level, steepest)
         if ex.size < 8:
             return circ
         cx, cy, cr, keep = fit_circle_robust(ex, ey, outlier_sigma)

@@ -526,3 +526,44 @@ def _departure(lo, hi, f, thr):
             if v > hi[i, j] + thr or v < lo[i, j] - thr:
                 cnt += 1
     return cnt / max(h * w, 1)
+
+
+#: the steepest fall of a ray's profile is searched this far (px) either side of its level crossing
+STEEPEST_REACH_PX = 1.5
+#: ... its slope taken over twice this span, px (wider: a narrow rim's inner side, whose slope has the
+#: other sign, pulls the steepest point outwards; narrower: it locks to the pixel grid)
+STEEPEST_HALF_SPAN_PX = 0.5
+
+
+@njit(cache=True)
+def steepest_fall(prof, radii, jb, r0, step):
+    """Sub-pixel radius of the steepest fall of a ray's profile ``prof`` (sampled at ``radii``,
+    ``step`` px apart, falling outwards) near its level crossing ``r0`` between samples ``jb`` and
+    ``jb + 1``: the largest drop over 1 px within ``STEEPEST_REACH_PX`` of the crossing, refined by
+    a parabola through it and its neighbours; ``r0`` where the largest drop lies at the search's
+    end or there is no fall.  A blurred step's steepest point is its edge whatever the levels on
+    either side; the level crossing is not where a narrow bright rim's peak is lowered by the blur.
+    """
+    k = prof.size
+    h = max(1, int(round(STEEPEST_HALF_SPAN_PX / step)))
+    reach = int(round(STEEPEST_REACH_PX / step))
+    lo = max(h + 1, jb - reach)
+    hi = min(k - h - 2, jb + 1 + reach)
+    if hi - lo < 2:
+        return r0
+    jg = -1
+    best = -np.inf
+    for j in range(lo, hi + 1):
+        g = prof[j - h] - prof[j + h]
+        if g > best:
+            best = g
+            jg = j
+    if jg <= lo or jg >= hi or best <= 0:
+        return r0
+    g0 = prof[jg - 1 - h] - prof[jg - 1 + h]
+    g2 = prof[jg + 1 - h] - prof[jg + 1 + h]
+    den = g0 - 2.0 * best + g2
+    off = 0.0
+    if den < 0:
+        off = min(max(0.5 * (g0 - g2) / den, -1.0), 1.0)
+    return radii[jg] + off * step

@@ -22,7 +22,7 @@ from pipeline.outputs import atomic_output_dir, write_json
 from pipeline.progress import progress as progress_bar
 from pipeline.track.contact import (PREDICTION_SIGMA_PX, ContactHold, contact_velocity, crossing_slope,
                                     fuse_with_prediction, jump_limits, measure_contacts, project)
-from pipeline.track.drop import Circle, fit_drop, rough_drop
+from pipeline.track.drop import DIM_BODY, Circle, body_level, fit_drop, rough_drop
 from pipeline.track.image import (CORRUPT_FRACTION, Linearizer, LocalRange, StuckPixels, departure, frame_quality,
                                   make_normalizer, overlay_bands, pixel_noise, sample)
 from pipeline.track.settings import TrackSettings
@@ -727,6 +727,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
     strip_obs = np.full(n, np.nan)
     strip_meas: list[np.ndarray | None] = [None] * n
     rim = None
+    liquid_body = None
     prev_nodes = None
     falling_t: list[int] = []
     t_imp_pred = None
@@ -787,13 +788,14 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
                 if guess is None:
                     rec_phase[i] = "no_drop"
                     continue
+                dim = liquid_body is not None
                 c = fit_drop(F, guess, s.n_rays, s.ray_step_px, s.circle_iterations, s.outlier_sigma,
-                             blocked, rim)
+                             blocked, rim, dim)
                 if c is None and falling_t:
                     g2 = rough_drop(F, allowed)
                     if g2 is not None:
                         c = fit_drop(F, g2, s.n_rays, s.ray_step_px, s.circle_iterations, s.outlier_sigma,
-                                     blocked, rim)
+                                     blocked, rim, dim)
                 gap = face_row(c.x) - (c.y + c.r) if c is not None else np.nan
                 is_contact = False
                 if t_imp_pred is not None and i > t_imp_pred:
@@ -809,6 +811,12 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
                     if rim is None:
                         from pipeline.track.drop import ray_edges
                         _, _, _, rim, _ = ray_edges(F, c.x, c.y, c.r, s.n_rays, s.ray_step_px, blocked, None)
+                        body = body_level(F, c)
+                        # a bright rim round a dim body: the liquid is what lies above half the body's level
+                        liquid_body = body if rim and np.isfinite(body) and body < DIM_BODY * rim else None
+                        if liquid_body is not None:   # this frame's outline again, at its steepest points
+                            c = fit_drop(F, (c.x, c.y, c.r), s.n_rays, s.ray_step_px, s.circle_iterations,
+                                         s.outlier_sigma, blocked, rim, True) or c
                     circ[i] = c
                     rec_phase[i] = "falling"
                     if c.clipped:
@@ -844,7 +852,8 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
             face_half = _face_half(hint, state)
             cr = measure_contacts(F, state.nodes, face_half, rim if rim else 0.8, s_mid, seed, r_est,
                                   s.contact_offsets_px, s.outlier_sigma, prev_contacts, velocity=vel_c,
-                                  held=any(hold.held), measured=state.measured)
+                                  held=any(hold.held), measured=state.measured, body_level=liquid_body,
+                                  steepest=liquid_body is not None)
             n_contact += 1
             if cr is None:
                 continue
