@@ -565,6 +565,31 @@ def test_clear_drop_bright_rim_look():
         Optics(rim_level=-0.1)
 
 
+def test_edge_enhancement_over_and_undershoots_every_edge():
+    """sharpen: an unsharp mask after the noise.  Noise-free, across the falling drop's side edge
+    (backlit: dark drop, bright background) the level just inside dips below the drop's own and
+    just outside rises above the background's, by the same amount (the mask's two sides); far from
+    the edge both are unchanged, and the noise is amplified."""
+    sc = Scenario(impact_frame=20.0)
+    plain = CLEAN.replace(defocus_px=0.6)
+    sharp = plain.replace(sharpen=1.0)
+    a = Renderer(sc, plain).frame(10).astype(float) / 255
+    b = Renderer(sc, sharp).frame(10).astype(float) / 255
+    cx, cy = _to_px(sc, sc.drop_center_mm(10 / sc.fps))
+    R = sc.drop_radius_mm / sc.mm_per_px
+    row = int(round(cy))
+    x_in, x_out = int(round(cx + R - 1.5)), int(round(cx + R + 1.5))
+    over = a[row, x_in] - b[row, x_in]            # darker inside (the drop is dark)
+    under = b[row, x_out] - a[row, x_out]         # lighter outside
+    assert over > 0.03 and under > 0.03 and abs(over - under) < 0.5 * max(over, under)
+    assert abs(b[row, int(round(cx + R + 12))] - a[row, int(round(cx + R + 12))]) < 2.5 / 255
+    noisy = Renderer(sc, Optics(noise=0.02, sharpen=1.0)).frame(10).astype(float) / 255
+    calm = Renderer(sc, Optics(noise=0.02)).frame(10).astype(float) / 255
+    assert noisy[5:40, 5:120].std() > 1.3 * calm[5:40, 5:120].std()
+    with pytest.raises(ParameterError, match="sharpen"):
+        Optics(sharpen=-1.0)
+
+
 def test_uneven_illumination_and_dust():
     sc = Scenario(n_frames=10, impact_frame=8.0)
     op = CLEAN.replace(vignetting=0.3)

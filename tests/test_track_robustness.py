@@ -57,6 +57,9 @@ POINTS = [
     # no strip_thickness_mm: the strip over its mirror image is told from a strip twice as thick
     ("reflective, thickness not given", "fold-open"),
     ("reflective, thickness not given", "fold-encapsulated"),
+    # a camera's edge enhancement: the overshoot inside the outline raised the rim level
+    ("edge enhancement 0.7", "fold-encapsulated"),
+    ("edge enhancement 0.7", "fold-closing"),
     # dry arms closing over the drop, in front of its silhouette
     ("backlit", "fold-closing"),
     ("jpeg 70", "fold-closing"),
@@ -105,6 +108,21 @@ def test_grid_points_are_what_they_say():
     sc, op = grid_point("frontlit clear drop (bright rim)", "fold-open")
     assert (op.lighting, op.rim_level, op.drop_level) == ("frontlit", 0.7, 0.25)
     assert set(c for c, _ in POINTS) <= set(GRID_CONDITIONS)
+
+
+@pytest.mark.parametrize("lighting", ["backlit", "frontlit"])
+def test_drop_radius_under_a_strong_edge_enhancement(lighting):
+    """An unsharp mask of amount 1.2 after the noise (Optics.sharpen): the overshoot inside the
+    outline raised the rim level and the half-way crossing moved in (R -0.18 % backlit, -0.33 %
+    front-lit); with the undershoot outside measured as the rim is and added to it, R is within
+    0.1 % (+0.07, -0.08 %)."""
+    from pipeline.synth import render_frames
+    from pipeline.bench.track import track_synthetic
+    sc, op = grid_point("frontlit" if lighting == "frontlit" else "backlit", "flat")
+    op = op.replace(sharpen=1.2)
+    _, e = track_synthetic(sc, op, list(render_frames(sc, op, seed=3)))
+    assert abs(e["R_err_pct"]) < 0.1
+    assert abs(e["U_err_pct"]) < TARGETS["U_err_pct"] and e["contact_rms_px"] < TARGETS["contact_rms_px"]
 
 
 @pytest.mark.parametrize("fold", ["none", "open"])

@@ -73,6 +73,9 @@ GRID_CONDITIONS = {
     "dust 10": ({}, dict(dust=10)),
     "vignetting 0.4": ({}, dict(vignetting=0.4)),
     "jpeg 70": ({}, dict(jpeg_quality=70)),
+    # a camera's edge enhancement (unsharp mask after the noise): overshoot inside every edge,
+    # undershoot outside, the noise amplified
+    "edge enhancement 0.7": ({}, dict(sharpen=0.7)),
     "reflective + dust + vignetting": ({}, dict(support="reflective", dust=8, vignetting=0.3)),
     # the strip and its mirror image one band, twice its thickness, which the metadata does not give
     "reflective, thickness not given": (dict(thickness_given=False), dict(support="reflective")),

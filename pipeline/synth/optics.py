@@ -74,6 +74,13 @@ class Optics:
         Typical speck radius (Gaussian sigma), px.
     jpeg_quality : int or None
         Lossy JPEG compression of every frame (8-bit only), 1..100; None: none.
+    sharpen : float
+        Amount of a camera's edge enhancement, an unsharp mask applied after the
+        noise (``I + a (I - G * I)``, G a Gaussian of sigma ``sharpen_px``):
+        overshoot inside every edge, undershoot outside, the noise amplified.
+        0: none.
+    sharpen_px : float
+        Sigma of the unsharp mask's Gaussian, px.
     """
 
     lighting: str = "backlit"
@@ -98,6 +105,8 @@ class Optics:
     dust: int = 0
     dust_size_px: float = 1.5
     jpeg_quality: int | None = None
+    sharpen: float = 0.0
+    sharpen_px: float = 1.5
 
     def __post_init__(self) -> None:
         src = "synth optics"
@@ -121,7 +130,7 @@ class Optics:
         for name, lo, hi in (("spot_size", 0.0, 2.0), ("defocus_px", 0.0, 50.0), ("exposure", 0.0, 1.0),
                              ("noise", 0.0, 0.5), ("shot_fraction", 0.0, 1.0), ("vignetting", 0.0, 0.9),
                              ("gradient_x", -1.0, 1.0), ("reflectivity", 0.0, 1.0), ("gradient_y", -1.0, 1.0),
-                             ("dust_size_px", 0.2, 50.0)):
+                             ("dust_size_px", 0.2, 50.0), ("sharpen", 0.0, 5.0), ("sharpen_px", 0.3, 20.0)):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
                 raise ParameterError(f"{name} must be in [{lo}, {hi}], got {v!r}", source=src)

@@ -4,8 +4,8 @@ Per frame: the scene (background, support, its reflection, drop, strip) is
 painted back to front with analytic coverage (see :mod:`pipeline.synth.raster`)
 at several instants across the exposure and averaged (motion blur); then
 multiplied by the illumination, blurred by the point-spread function, darkened
-by dust, given shot and read noise, clipped at saturation, quantised and
-optionally JPEG-compressed.  Frames are produced one at a time.
+by dust, given shot and read noise, optionally sharpened (a camera's edge
+enhancement), clipped at saturation, quantised and optionally JPEG-compressed.  Frames are produced one at a time.
 """
 
 from __future__ import annotations
@@ -293,6 +293,9 @@ class Renderer:
             else:   # many photo-electrons: Poisson is Gaussian with variance gain * level
                 sd = np.sqrt(gain * np.clip(img, 0.0, None) + read_var)
                 img = img + sd * rng.standard_normal(img.shape)
+        if op.sharpen > 0:
+            img = img + op.sharpen * (img - cv2.GaussianBlur(img, (0, 0), sigmaX=op.sharpen_px, sigmaY=op.sharpen_px,
+                                                             borderType=cv2.BORDER_REFLECT))
         fs = op.full_scale
         img = np.clip(np.rint(np.clip(img, 0.0, 1.0) * fs), 0, fs)
         out = img.astype(np.uint8 if op.bit_depth == 8 else np.uint16)

@@ -307,7 +307,8 @@ def ray_edges(feature: np.ndarray, xc: float, yc: float, r: float, n_rays: int, 
     angles : ndarray, shape (n_valid,)
         Angle of each ray, rad.
     rim : float
-        Rim level used.
+        Rim level used (estimated: the rim's level plus any undershoot of the level just outside
+        the outline below the level further out, see _ray_edges_kernel).
     clipped : bool
         True when some rays left the image.
     """
@@ -389,6 +390,38 @@ def _ray_edges_kernel(feature, xc, yc, ca, sa, radii, r, step, blocked, has_bloc
                 rim_level = max(rim_level, acc / cnt)
         if not np.isfinite(rim_level):
             rim_level = 1.0
+        # an edge enhancement (a camera's sharpening) overshoots inside the outline, which the rim
+        # level picks up, and undershoots outside it: the half-way crossing moved in (R -0.13 %
+        # backlit, -0.23 % front-lit, at amount 0.7).  The undershoot is found as the rim is: the
+        # lowest of the rays' median levels over radii 1-4 px beyond the outline (each averaged over
+        # RIM_SMOOTH_PX), against the median level further out; where lower, the difference is added
+        # to the rim level, and half-way lies between the two extremes.  Without an enhancement the
+        # difference is the noise's bias of a lowest median, which offsets the rim's of a largest.
+        near = (radii > r + 1.0) & (radii < r + 4.0)
+        medo = np.full(k, np.nan)
+        for j in range(k):
+            if near[j] or outside[j]:
+                for q in range(rows.size):
+                    col[q] = prof[rows[q], j]
+                medo[j] = np.median(col)
+        low = np.inf
+        for j in range(k):
+            if near[j]:
+                acc = 0.0
+                cnt = 0
+                for jj in range(max(0, j - half_w), min(k, j + half_w + 1)):
+                    if near[jj]:
+                        acc += medo[jj]
+                        cnt += 1
+                low = min(low, acc / cnt)
+        far = np.empty(np.count_nonzero(outside))
+        c = 0
+        for j in range(k):
+            if outside[j]:
+                far[c] = medo[j]
+                c += 1
+        if np.isfinite(low) and far.size:
+            rim_level += min(0.0, low - np.median(far))
     n_out = np.count_nonzero(outside)
     buf = np.empty(n_out, np.float32)
     ok = np.zeros(rows.size, np.bool_)
