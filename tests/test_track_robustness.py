@@ -23,6 +23,8 @@ POINTS = [
     # a clear drop seen as a bright rim round a dim body: R had been +0.52 % (the rim's half-level
     # crossing, on a peak the blur lowers, lies outside the outline), and the wrap lost its contact
     # lines in 26 frames (rays through the dim body into the wet zone were taken to have left the liquid)
+    # front light with a 1.2 px defocus: the strip, brighter than the drop, blurred past the contact lines
+    ("frontlit + defocus 1.2 px", "fold-open"),
     ("frontlit clear drop (bright rim)", "flat"),
     ("frontlit clear drop (bright rim)", "fold-open"),
     ("frontlit clear drop (bright rim)", "fold-encapsulated"),
@@ -108,6 +110,23 @@ def test_grid_points_are_what_they_say():
     sc, op = grid_point("frontlit clear drop (bright rim)", "fold-open")
     assert (op.lighting, op.rim_level, op.drop_level) == ("frontlit", 0.7, 0.25)
     assert set(c for c, _ in POINTS) <= set(GRID_CONDITIONS)
+
+
+@pytest.mark.parametrize("seed", [5, 7])
+def test_frontlit_defocused_wrap_spreading(seed):
+    """Front light, defocus 0.9 px, the wrapping fold: while the free surface is flat the contact
+    lines come from the dark run above the face, and the strip, brighter than the drop, adds its
+    blurred face's level to that run past the contact lines (more at the smaller offsets, which the
+    extrapolation to the face amplifies): spreading_max had been +1.32 / +1.44 % (draws 5 / 7).
+    With each end taken half-way to the level beyond it, every target is met."""
+    from pipeline.synth import render_frames
+    from pipeline.bench.track import track_synthetic
+    sc, op = grid_point("frontlit", "fold-encapsulated", seed)
+    op = op.replace(defocus_px=0.9)
+    _, e = track_synthetic(sc, op, list(render_frames(sc, op, seed=seed)))
+    for key, limit in TARGETS.items():
+        assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
+    assert e["contact_missing"] == 0 and e["final_state_ok"]
 
 
 @pytest.mark.parametrize("lighting", ["backlit", "frontlit"])

@@ -62,6 +62,7 @@ GRID_CONDITIONS = {
     "frontlit": ({}, dict(lighting="frontlit")),
     "frontlit + vignetting 0.4": ({}, dict(lighting="frontlit", vignetting=0.4)),
     "frontlit + noise 4 %": ({}, dict(lighting="frontlit", noise=0.04)),
+    "frontlit + defocus 1.2 px": ({}, dict(lighting="frontlit", defocus_px=1.2)),
     # a clear drop front-lit against a dark background: a bright rim (the light its surface reflects
     # at grazing angles) round a body nearly as dark as the background, a small highlight
     "frontlit clear drop (bright rim)": ({}, dict(lighting="frontlit", drop_level=0.25, rim_level=0.7,

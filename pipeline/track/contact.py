@@ -372,7 +372,8 @@ def hold_jumps(new: tuple[float, float], prev: tuple[float, float], max_jump: fl
 
 
 def run_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, level: float,
-                 offsets: tuple, s_mid: float, edge_level: float | None = None) -> tuple[float, float] | None:
+                 offsets: tuple, s_mid: float, edge_level: float | None = None,
+                 beyond: bool = False) -> tuple[float, float] | None:
     """Contact lines from the dark run just above the face, extrapolated to it.
 
     For each offset d, the run of nodes where the feature map at
@@ -381,7 +382,14 @@ def run_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, level: flo
     extrapolated to d = 0 (the face).  With ``edge_level`` above ``level`` (a
     drop seen as a bright rim round a dimmer body: ``level`` finds the body),
     each end is the outermost crossing of ``edge_level`` within 3 nodes of it,
-    the outline's level, where there is one.
+    the outline's level, where there is one.  With ``beyond``, each end is
+    the crossing of half-way between the liquid's level (``2 level``) and the
+    level beyond that end at the same offset (the median over
+    ``RUN_BASE_NODES`` nodes from the second node beyond it, clipped to
+    [0, level]), where that lies within 3 nodes: under front light the strip
+    is brighter than the drop, and its blurred face adds to the level above
+    it past the contact line, more at the smaller offsets, which the
+    extrapolation to the face amplified.
     """
     s = arc_length(nodes)
     _, q = tangents_normals(nodes)
@@ -415,14 +423,27 @@ def run_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, level: flo
             return s[i0] + f * (s[i1] - s[i0])
 
         left, right = cross(a - 1, a), cross(b, b + 1)
-        if edge_level is not None and edge_level > level:
+        # each end half-way between the liquid's level and what lies beyond it at this offset (the
+        # dry strip's blurred face, or the air: 0) where that is measured (beyond), the outline's
+        # level where higher
+        base_l = base_r = 0.0
+        if beyond:
+            g = RUN_BASE_GAP
+            if a - g > 0:
+                base_l = float(np.median(v[max(0, a - g - RUN_BASE_NODES):a - g]))
+            if b + 1 + g < s.size:
+                base_r = float(np.median(v[b + 1 + g:b + 1 + g + RUN_BASE_NODES]))
+        lv_l = max(level + 0.5 * min(max(base_l, 0.0), level), edge_level or level)
+        lv_r = max(level + 0.5 * min(max(base_r, 0.0), level), edge_level or level)
+        if lv_l > level:
             for i in range(a, min(a + 3, b + 1)):
-                if v[i] > edge_level:
-                    left = cross(i - 1, i, edge_level)
+                if v[i] > lv_l:
+                    left = cross(i - 1, i, lv_l)
                     break
+        if lv_r > level:
             for i in range(b, max(b - 3, a - 1), -1):
-                if v[i] > edge_level:
-                    right = cross(i, i + 1, edge_level)
+                if v[i] > lv_r:
+                    right = cross(i, i + 1, lv_r)
                     break
         ls.append(left)
         rs.append(right)
@@ -437,6 +458,15 @@ def run_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, level: flo
     return float(pl[1]), float(pr[1])
 
 
+#: the level beyond a dark run's end (at its offset from the face) is the median over this many nodes,
+#: from the second node beyond it (see run_contacts)
+RUN_BASE_NODES = 4
+RUN_BASE_GAP = 1
+#: ... taken into the run's ends where the strip's level exceeds the drop's by this factor (front
+#: light: the strip's blurred face, brighter than the drop, reaches past the contact line)
+HALO_RATIO = 1.2
+
+
 #: where the free-surface circle's crossing and the dark run's end disagree by more than this (px),
 #: the one nearer the prediction is taken on that side (a poor circle: few free-surface points, a
 #: meniscus seen from outside the liquid; a poor run: dust or blocking artefacts on the face)
@@ -448,7 +478,7 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
                      outlier_sigma: float = 3.0, prev: tuple[float, float] | None = None,
                      velocity: tuple[float, float] | None = None, held: bool = False,
                      measured: np.ndarray | None = None, body_level: float | None = None,
-                     steepest: bool = False) -> ContactResult | None:
+                     steepest: bool = False, strip_level: float | None = None) -> ContactResult | None:
     """Contact lines of one frame after impact (not yet held against jumps: see :class:`ContactHold`).
 
     The crossings of the free-surface circle with the wet face (the
@@ -498,6 +528,10 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
     steepest : bool
         The outline's points at the steepest point of each ray's fall, not at
         the half-level crossing (see :func:`outline_rays`).
+    strip_level : float, optional
+        The strip's feature level: where it exceeds ``HALO_RATIO`` times the
+        drop's (front light), the dark run's ends are taken against the level
+        beyond them (:func:`run_contacts`, ``beyond``).
 
     Returns
     -------
@@ -510,6 +544,7 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
     level = 0.5 * rim_level
     # what lies above liquid is the liquid (the drop's body); the outline is the crossing of level
     liquid = level if body_level is None else 0.5 * min(float(body_level), float(rim_level))
+    halo = strip_level is not None and strip_level > HALO_RATIO * rim_level
     v = (0.0, 0.0) if velocity is None else velocity
     s_all = arc_length(nodes)
     _, q = tangents_normals(nodes)
@@ -594,7 +629,7 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
                 # the run is measured where the circle alone is not trusted: no prediction yet, a
                 # side held, or a crossing off its prediction by more than CROSSCHECK_PX
                 if prev is None or held or any(abs(pair[k] - prev[k] - v[k]) > CROSSCHECK_PX for k in range(2)):
-                    run = run_contacts(feature, nodes, half, liquid, offsets, s_mid, level)
+                    run = run_contacts(feature, nodes, half, liquid, offsets, s_mid, level, beyond=halo)
                     run_done = True
                 if run is not None:
                     for k in range(2):
@@ -611,7 +646,7 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
         centroid = (float(free[:, 0].mean()), float(free[:, 1].mean()))
     if result is None:
         if not run_done:
-            run = run_contacts(feature, nodes, half, liquid, offsets, s_mid, level)
+            run = run_contacts(feature, nodes, half, liquid, offsets, s_mid, level, beyond=halo)
         if run is None:
             return None
         result = ContactResult(run[0], run[1], circle, None, "run")
