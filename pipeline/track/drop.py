@@ -329,6 +329,38 @@ RIM_SMOOTH_PX = 1.0
 
 
 @njit(cache=True)
+def _radial_medians(prof, rows, where):
+    """The median over the rays ``rows`` of each radius's samples where ``where`` (NaN elsewhere)."""
+    k = prof.shape[1]
+    col = np.empty(rows.size, np.float32)
+    med = np.full(k, np.nan)
+    for j in range(k):
+        if where[j]:
+            for q in range(rows.size):
+                col[q] = prof[rows[q], j]
+            med[j] = np.median(col)
+    return med
+
+
+@njit(cache=True)
+def _smoothed_extreme(med, where, half_w, sign):
+    """The largest (sign 1) or smallest (sign -1) of ``med`` over ``where``, each value first averaged
+    with its neighbours within ``half_w`` samples (also where); -inf / inf where none."""
+    k = med.size
+    best = -np.inf
+    for j in range(k):
+        if where[j]:
+            acc = 0.0
+            cnt = 0
+            for jj in range(max(0, j - half_w), min(k, j + half_w + 1)):
+                if where[jj]:
+                    acc += med[jj]
+                    cnt += 1
+            best = max(best, sign * acc / cnt)
+    return sign * best
+
+
+@njit(cache=True)
 def _ray_edges_kernel(feature, xc, yc, ca, sa, radii, r, step, blocked, has_blocked, rim_level, steepest):
     """The rays of :func:`ray_edges`: (indices of the rays with an edge, edge radii, rim level,
     clipped); no rays (empty indices) when fewer than 6 are usable."""
@@ -370,24 +402,10 @@ def _ray_edges_kernel(feature, xc, yc, ca, sa, radii, r, step, blocked, has_bloc
         # (each radius's median first averaged with its neighbours over RIM_SMOOTH_PX: the largest of
         # the raw medians was biased up by the noise, the edge then pulled in, R -0.2 % front-lit
         # with noise 4 %)
-        col = np.empty(rows.size, np.float32)
-        med = np.full(k, np.nan)
-        for j in range(k):
-            if inside[j]:
-                for q in range(rows.size):
-                    col[q] = prof[rows[q], j]
-                med[j] = np.median(col)
         half_w = max(0, int(round(0.5 * RIM_SMOOTH_PX / step)))
-        rim_level = -np.inf
-        for j in range(k):
-            if inside[j]:
-                acc = 0.0
-                cnt = 0
-                for jj in range(max(0, j - half_w), min(k, j + half_w + 1)):
-                    if inside[jj]:
-                        acc += med[jj]
-                        cnt += 1
-                rim_level = max(rim_level, acc / cnt)
+        near = (radii > r + 1.0) & (radii < r + 4.0)
+        med = _radial_medians(prof, rows, inside | near | outside)
+        rim_level = _smoothed_extreme(med, inside, half_w, 1.0)
         if not np.isfinite(rim_level):
             rim_level = 1.0
         # an edge enhancement (a camera's sharpening) overshoots inside the outline, which the rim
@@ -397,29 +415,8 @@ def _ray_edges_kernel(feature, xc, yc, ca, sa, radii, r, step, blocked, has_bloc
         # RIM_SMOOTH_PX), against the median level further out; where lower, the difference is added
         # to the rim level, and half-way lies between the two extremes.  Without an enhancement the
         # difference is the noise's bias of a lowest median, which offsets the rim's of a largest.
-        near = (radii > r + 1.0) & (radii < r + 4.0)
-        medo = np.full(k, np.nan)
-        for j in range(k):
-            if near[j] or outside[j]:
-                for q in range(rows.size):
-                    col[q] = prof[rows[q], j]
-                medo[j] = np.median(col)
-        low = np.inf
-        for j in range(k):
-            if near[j]:
-                acc = 0.0
-                cnt = 0
-                for jj in range(max(0, j - half_w), min(k, j + half_w + 1)):
-                    if near[jj]:
-                        acc += medo[jj]
-                        cnt += 1
-                low = min(low, acc / cnt)
-        far = np.empty(np.count_nonzero(outside))
-        c = 0
-        for j in range(k):
-            if outside[j]:
-                far[c] = medo[j]
-                c += 1
+        low = _smoothed_extreme(med, near, half_w, -1.0)
+        far = med[outside]
         if np.isfinite(low) and far.size:
             rim_level += min(0.0, low - np.median(far))
     n_out = np.count_nonzero(outside)
