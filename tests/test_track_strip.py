@@ -921,3 +921,25 @@ def test_pair_just_above_the_support_over_a_gap(gap, sigma):
     centre = np.where(np.isfinite(bot2), 0.5 * (top + bot2), top - 2.0)
     assert fin.mean() > 0.9 and plain < -0.3          # (y down: high is negative)
     assert np.all(np.abs(100.3 - centre[fin] - 100.0) < 0.1)
+
+
+@pytest.mark.parametrize("seed", [3, 5, 7])
+def test_rest_run_of_a_thick_strip_stops_at_its_ends(seed):
+    """An 8 px strip resting on a dark support (the grid's scene at twice the magnification): beyond
+    its ends the edge search, reaching h/2 + 4 px down, met the support's surface 4 px below the line
+    and took the support's level for the line's on some columns.  On noise draw 7 the rest run reached
+    21 and 78 px past the strip's ends (the tracker then took the support's step, and the wrapping
+    fold lost its left end by 11-12 px over 10 frames).  The line's upper edge must lie above it."""
+    from pipeline.bench.track import GRID_BASE, GRID_PRESETS
+    from pipeline.synth import Optics, Scenario, render_frames
+    from pipeline.track.strip import measure_rest
+    sc = Scenario(**{**GRID_BASE, **GRID_PRESETS["fold-encapsulated"], "width_px": 768, "height_px": 384,
+                     "mm_per_px": 0.01})
+    f0 = next(iter(render_frames(sc, Optics(noise=0.02), seed)))
+    F0 = make_normalizer(f0, 255, feature_px=0.6 * min(f0.shape))(f0)
+    col0, _ = sc.origin_px
+    for hint in (None, sc.strip_thickness_mm / sc.mm_per_px):
+        rest = measure_rest(F0, thickness_hint=hint)
+        assert rest is not None
+        assert abs(rest.nodes[0, 0] - col0) < 1.0
+        assert abs(rest.nodes[-1, 0] - (col0 + sc.strip_length_mm / sc.mm_per_px)) < 1.0

@@ -1170,7 +1170,8 @@ def _rest_along_line(f: np.ndarray, line: tuple[float, float], min_fraction: flo
     top, bot, core, out_t, out_b = edges_along_normals(f, nodes, normals, half_guess, None, 4.0,
                                                       min_contrast=0.1)
     width0 = top - bot
-    if np.isfinite(width0).mean() > min_fraction and np.nanmedian(width0) >= THICK_REST_PX:
+    thick = bool(np.isfinite(width0).mean() > min_fraction and np.nanmedian(width0) >= THICK_REST_PX)
+    if thick:
         # a thick strip (a strong magnification): the levels beyond its edges, taken 2.5-5 px
         # beyond the guessed half thickness, lay inside it, and no edge pair was clean (10 px:
         # the centre 0.1-0.7 px high, 0.86 px with the thickness known); searched again with
@@ -1188,8 +1189,15 @@ def _rest_along_line(f: np.ndarray, line: tuple[float, float], min_fraction: flo
                                                           min_contrast=0.1)
     # the line: darker than what lies on both sides of it
     # (below it may be lighter, a dark support, or a shiny support's mirror image)
+    # and, for a thick strip, its upper edge above the line (beyond the ends of an 8 px strip the
+    # search, reaching h/2 + 4 px down, found the support's surface 4 px below the line, and the
+    # support's level was taken for the line's on some columns: the run reached 21-78 px past the
+    # strip's ends on one noise draw in three.  Not for a thin strip: at 4 % noise under front light
+    # the test broke a 4 px strip's run)
+    above = (top > 0) if thick else np.ones(top.shape, bool)
+
     def line_present(lv):
-        return ((core - out_t) > 0.15 * lv) & (core > 0.75 * lv) & \
+        return ((core - out_t) > 0.15 * lv) & (core > 0.75 * lv) & above & \
             (((core - out_b) > 0.08 * lv) | (out_b > core + 0.04 * lv))
 
     level0 = float(np.percentile(core, 90))
