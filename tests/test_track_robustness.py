@@ -112,6 +112,23 @@ def test_grid_points_are_what_they_say():
     assert set(c for c, _ in POINTS) <= set(GRID_CONDITIONS)
 
 
+def test_wrap_at_twice_the_magnification():
+    """The grid's wrapping fold at 0.01 mm/px (R 70 px, an 8 px strip, 768 x 384 frames): the contact
+    lines move out up to 19 px a frame, so the liquid lay over the dry nodes beyond the last frame's
+    contact line, dark on both sides, and the whole dry end was taken for hidden in the drop's
+    silhouette and carried 5-8 px down into the support (2.44 px worst frame).  Nodes within the
+    last outward move of the wet zone do not count as hidden: every target is met."""
+    from pipeline.synth import Optics, Scenario, render_frames
+    from pipeline.bench.track import GRID_BASE, GRID_PRESETS, track_synthetic
+    sc = Scenario(**{**GRID_BASE, **GRID_PRESETS["fold-encapsulated"], "width_px": 768, "height_px": 384,
+                     "mm_per_px": 0.01})
+    op = Optics(noise=0.02)
+    _, e = track_synthetic(sc, op, list(render_frames(sc, op, seed=3)))
+    for key, limit in TARGETS.items():
+        assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
+    assert e["contact_missing"] == 0 and e["final_state_ok"]
+
+
 @pytest.mark.parametrize("seed", [5, 7])
 def test_frontlit_defocused_wrap_spreading(seed):
     """Front light, defocus 0.9 px, the wrapping fold: while the free surface is flat the contact

@@ -1590,7 +1590,7 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
                  wet: tuple[float, float] | None = None,
                  floor: tuple[float, float] | None = None, noise: float | None = None,
                  previous: np.ndarray | None = None, capped: np.ndarray | None = None,
-                 drop_hides: bool = False) -> StripState:
+                 drop_hides: bool = False, spreading: tuple[float, float] = (0.0, 0.0)) -> StripState:
     """Track the centreline into a new frame, starting from ``state``.
 
     Parameters
@@ -1627,6 +1627,11 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         Nodes whose predicted motion was capped: where an end's nodes were,
         the prediction is bent there, and the tip nodes are put on the
         strip's observed axis (:func:`_tips_on_axis`).
+    spreading : (float, float)
+        How far each contact line moved outwards in the last frame, px (>= 0):
+        the liquid may have spread that far beyond ``wet`` this frame, and dry
+        nodes dark on both sides there are not taken for a dry end hidden in
+        the drop's silhouette.
     drop_hides : bool
         The drop's body is about as dark as the strip (backlit): an arm in
         front of its silhouette cannot be seen, and a few nodes with an edge
@@ -1947,9 +1952,9 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             if wet is not None:
                 # an end hidden in the drop's silhouette has no end of its own to find (it is carried);
                 # a free end (seen from its tip inward) has, whatever lies hidden inward of it
-                if np.count_nonzero(hidden_dry & (s_nodes < wet[0] - 2.0)) >= 2 and not free_end[0]:
+                if np.count_nonzero(hidden_dry & (s_nodes < wet[0] - 2.0 - spreading[0])) >= 2 and not free_end[0]:
                     el = 0.0
-                if np.count_nonzero(hidden_dry & (s_nodes > wet[1] + 2.0)) >= 2 and not free_end[1]:
+                if np.count_nonzero(hidden_dry & (s_nodes > wet[1] + 2.0 + spreading[1])) >= 2 and not free_end[1]:
                     er = 0.0
             # an end touching another part of the strip (closing arm tips) has no end of its own to
             # find (the dark runs on into the other part): with the rest length known, that end
@@ -1980,7 +1985,8 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             nodes[:, 1] = np.minimum(nodes[:, 1], floor[0] * nodes[:, 0] + floor[1])
     if wet is not None and noise is not None and seen_first is not None:
         carried = carry_hidden_ends(nodes, state.nodes if previous is None else previous, hidden_dry,
-                                    seen_first & ~hidden_dry, s_nodes, wet,
+                                    seen_first & ~hidden_dry, s_nodes,
+                                    (wet[0] - spreading[0], wet[1] + spreading[1]),
                                     free=tuple(f or t for f, t in zip(free_end, touch_end)),
                                     moved=None if previous is None else state.nodes, seen=state.measured,
                                     shape=feature.shape)

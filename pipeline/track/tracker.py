@@ -751,9 +751,13 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
                                  max(CORRUPT_CONTRAST * rest.level, CORRUPT_NOISE * noise), corrupt, bar)
         for i, F in stream:
             # --- strip (predicted with the last motion)
+            # how far the liquid may have spread beyond the last contact lines: their last outward move
+            spreading = (0.0, 0.0) if prev_contacts is None or prev2_contacts is None else \
+                (max(0.0, prev2_contacts[0] - prev_contacts[0]), max(0.0, prev_contacts[1] - prev2_contacts[1]))
             new = _track_strip(F, state, prev_nodes if contact_started else None, s, prev_contacts,
                                (a_line, b_line + 0.05), noise,
-                               drop_hides=rim is not None and rim >= DROP_HIDES_STRIP * state.level)
+                               drop_hides=rim is not None and rim >= DROP_HIDES_STRIP * state.level,
+                               spreading=spreading)
             lost = new.observed < 0.3
             if lost:
                 lost_strip.append(i)
@@ -1123,7 +1127,7 @@ def _rest_origin(strip_nodes: list, first: int, t_imp: float, rest: np.ndarray) 
 
 
 def _track_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None, s: TrackSettings,
-                 wet, floor, noise, drop_hides: bool = False) -> StripState:
+                 wet, floor, noise, drop_hides: bool = False, spreading: tuple = (0.0, 0.0)) -> StripState:
     """The strip in a new frame (:func:`_follow_strip`), a lost dry end searched for afresh.
 
     After impact, a dry end with ``LOST_END_NODES`` or more interior nodes
@@ -1140,7 +1144,7 @@ def _track_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None
     kept the lost closing arms of the 3 px strip, 2.1 px worst frame, where
     the turn found them).
     """
-    new = _follow_strip(F, state, prev_nodes, s, wet, floor, noise, drop_hides)
+    new = _follow_strip(F, state, prev_nodes, s, wet, floor, noise, drop_hides, spreading)
     if prev_nodes is None or wet is None:
         return new
     m = new.nodes.shape[0]
@@ -1164,14 +1168,14 @@ def _track_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None
         pred = StripState(turned, new.thickness, new.level, new.length, thickness_clean=new.thickness_clean,
                           rest_length=new.rest_length, hidden_nodes=state.hidden_nodes)
         alt = update_strip(F, pred, s.search_px, s.strip_iterations, s.smooth_nodes, wet=wet, floor=floor,
-                           noise=noise, previous=turned, drop_hides=drop_hides)
+                           noise=noise, previous=turned, drop_hides=drop_hides, spreading=spreading)
         if lost(alt, side) <= 0.5 * n_lost and alt.measured_fraction >= new.measured_fraction - 0.05:
             new = alt
     return new
 
 
 def _follow_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None, s: TrackSettings,
-                  wet, floor, noise, drop_hides: bool = False) -> StripState:
+                  wet, floor, noise, drop_hides: bool = False, spreading: tuple = (0.0, 0.0)) -> StripState:
     """The strip in a new frame, predicted with its last motion (after impact).
 
     The prediction moves every node by its last motion, damped (x 0.8) and
@@ -1211,7 +1215,7 @@ def _follow_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | Non
                               hidden_nodes=state.hidden_nodes, measured=state.measured)
         return update_strip(F, pred, s.search_px, s.strip_iterations if prev_nodes is not None else 1,
                             s.smooth_nodes, wet=wet, floor=floor, noise=noise, previous=state.nodes,
-                            capped=capped, drop_hides=drop_hides)
+                            capped=capped, drop_hides=drop_hides, spreading=spreading)
 
     new = run(0.5)
     if prev_nodes is None or new.hidden_nodes > 1 or \
