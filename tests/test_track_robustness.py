@@ -112,18 +112,20 @@ def test_grid_points_are_what_they_say():
     assert set(c for c, _ in POINTS) <= set(GRID_CONDITIONS)
 
 
-def test_wrap_at_twice_the_magnification():
-    """The grid's wrapping fold at 0.01 mm/px (R 70 px, an 8 px strip, 768 x 384 frames): the contact
-    lines move out up to 19 px a frame, so the liquid lay over the dry nodes beyond the last frame's
-    contact line, dark on both sides, and the whole dry end was taken for hidden in the drop's
-    silhouette and carried 5-8 px down into the support (2.44 px worst frame).  Nodes within the
-    last outward move of the wet zone do not count as hidden: every target is met."""
+@pytest.mark.parametrize("preset,seed", [("fold-encapsulated", 3), ("fold-encapsulated", 7), ("fold-closing", 7)])
+def test_folds_at_twice_the_magnification(preset, seed):
+    """The grid's folds at 0.01 mm/px (R 70 px, an 8 px strip, 768 x 384 frames, the drop 10 px a
+    frame).  The wrap on draw 3 (2.44 px worst frame): the contact lines move out up to 19 px a
+    frame, so the liquid lay over the dry nodes beyond the last frame's contact line, dark on both
+    sides, and the whole dry end was taken for hidden in the drop's silhouette and carried 5-8 px
+    into the support; nodes within the wet zone's last outward move no longer count as hidden.  The
+    wrap and the closing arms on draw 7 (1.13, 1.58 px: an end lost for a frame): the strip's
+    search, 6 px, now reaches at least the drop's last move a frame.  Every target is met."""
     from pipeline.synth import Optics, Scenario, render_frames
     from pipeline.bench.track import GRID_BASE, GRID_PRESETS, track_synthetic
-    sc = Scenario(**{**GRID_BASE, **GRID_PRESETS["fold-encapsulated"], "width_px": 768, "height_px": 384,
-                     "mm_per_px": 0.01})
+    sc = Scenario(**{**GRID_BASE, **GRID_PRESETS[preset], "width_px": 768, "height_px": 384, "mm_per_px": 0.01})
     op = Optics(noise=0.02)
-    _, e = track_synthetic(sc, op, list(render_frames(sc, op, seed=3)))
+    _, e = track_synthetic(sc, op, list(render_frames(sc, op, seed=seed)))
     for key, limit in TARGETS.items():
         assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
     assert e["contact_missing"] == 0 and e["final_state_ok"]

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import os
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
@@ -270,6 +271,8 @@ CORRUPT_RUN_MAX = 3
 #: frames at the end of a recording, with no later frame to compare with, are corrupt where they
 #: depart by more than this many times CORRUPT_FRACTION from the last frame kept
 CORRUPT_END = 2.0
+#: after impact the strip's search reaches at least this many times the drop's last move a frame
+SEARCH_PER_SPEED = 1.0
 #: a drop whose body's feature level is this fraction of the strip's or more (backlit: both dark)
 #: hides an arm passing in front of it (see pipeline.track.strip.update_strip, drop_hides)
 DROP_HIDES_STRIP = 0.8
@@ -733,6 +736,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
     t_imp_pred = None
     r_est = None
     contact_started = False
+    s_strip = s   # the strip's settings (its search widened for a fast drop after impact)
     s_mid = None
     prev_contacts = prev2_contacts = None
     contact_frame = None   # the frame of prev_contacts
@@ -754,7 +758,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
             # how far the liquid may have spread beyond the last contact lines: their last outward move
             spreading = (0.0, 0.0) if prev_contacts is None or prev2_contacts is None else \
                 (max(0.0, prev2_contacts[0] - prev_contacts[0]), max(0.0, prev_contacts[1] - prev2_contacts[1]))
-            new = _track_strip(F, state, prev_nodes if contact_started else None, s, prev_contacts,
+            new = _track_strip(F, state, prev_nodes if contact_started else None, s_strip, prev_contacts,
                                (a_line, b_line + 0.05), noise,
                                drop_hides=rim is not None and rim >= DROP_HIDES_STRIP * state.level,
                                spreading=spreading)
@@ -836,6 +840,14 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
                         t_imp_pred = impact_instant(fit, r_est, face_row, float(falling_t[0]), float(n + 50))
                     continue
                 contact_started = True
+                # the strip's search reaches at least SEARCH_PER_SPEED times the drop's last move a frame:
+                # the arms and the contact lines move about as fast as the drop came in, and a fixed
+                # search_px lost them at twice the grid's magnification (10 px a frame)
+                if len(falling_t) >= 2:
+                    c1, c2 = circ[falling_t[-1]], circ[falling_t[-2]]
+                    step = math.hypot(c1.x - c2.x, c1.y - c2.y) / max(1, falling_t[-1] - falling_t[-2])
+                    if SEARCH_PER_SPEED * step > s_strip.search_px:
+                        s_strip = dataclasses.replace(s, search_px=SEARCH_PER_SPEED * step)
                 xs_strip = state.nodes[:, 0]
                 last_c = circ[falling_t[-1]] if falling_t else c
                 if last_c is not None and not (xs_strip.min() - 0.5 * last_c.r <= last_c.x
