@@ -107,6 +107,9 @@ def test_grid_points_are_what_they_say():
     assert sc.final_state_truth == "encapsulated"
     sc, op = grid_point("no scale", "flat")
     assert not sc.scale_given
+    sc, op = grid_point("magnification 2x (R 70 px, strip 8 px)", "fold-closing")
+    assert sc.drop_radius_mm / sc.mm_per_px == pytest.approx(70.0) and sc.strip_thickness_mm / sc.mm_per_px == \
+        pytest.approx(8.0) and sc.width_px == 768
     sc, op = grid_point("frontlit clear drop (bright rim)", "fold-open")
     assert (op.lighting, op.rim_level, op.drop_level) == ("frontlit", 0.7, 0.25)
     assert set(c for c, _ in POINTS) <= set(GRID_CONDITIONS)

@@ -92,6 +92,8 @@ GRID_CONDITIONS = {
     "R 25 px": (dict(drop_radius_mm=0.5, spreading_max_mm=1.3), {}),
     "R 60 px, 512 px wide": (dict(drop_radius_mm=1.2, spreading_max_mm=2.8, width_px=512, height_px=256,
                                   strip_length_mm=8.0), {}),
+    # the same scene at twice the magnification (0.01 mm/px): R 70 px, an 8 px strip, the drop 10 px a frame
+    "magnification 2x (R 70 px, strip 8 px)": (dict(mm_per_px=0.01, width_px=768, height_px=384), {}),
 }
 
 
