@@ -478,7 +478,7 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
                      outlier_sigma: float = 3.0, prev: tuple[float, float] | None = None,
                      velocity: tuple[float, float] | None = None, held: bool = False,
                      measured: np.ndarray | None = None, body_level: float | None = None,
-                     steepest: bool = False, strip_level: float | None = None) -> ContactResult | None:
+                     strip_level: float | None = None) -> ContactResult | None:
     """Contact lines of one frame after impact (not yet held against jumps: see :class:`ContactHold`).
 
     The crossings of the free-surface circle with the wet face (the
@@ -523,11 +523,9 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
         (:func:`pipeline.track.drop.body_level`; a clear drop front-lit
         against a dark background, seen as a bright rim): what lies above
         half of it is liquid (rays into the wet zone, the dark run above the
-        face, the seeds), while the outline stays at half the rim's level.
-        None: the rim's level.
-    steepest : bool
-        The outline's points at the steepest point of each ray's fall, not at
-        the half-level crossing (see :func:`outline_rays`).
+        face, the seeds), while the outline stays at half the rim's level,
+        its points at the steepest point of each ray's fall, not at the
+        half-level crossing (see :func:`outline_rays`).  None: the rim's level.
     strip_level : float, optional
         The strip's feature level: where it exceeds ``HALO_RATIO`` times the
         drop's (front light), the dark run's ends are taken against the level
@@ -544,6 +542,7 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
     level = 0.5 * rim_level
     # what lies above liquid is the liquid (the drop's body); the outline is the crossing of level
     liquid = level if body_level is None else 0.5 * min(float(body_level), float(rim_level))
+    steepest = body_level is not None   # a narrow bright rim: its half-way crossing lies outside it
     halo = strip_level is not None and strip_level > HALO_RATIO * rim_level
     v = (0.0, 0.0) if velocity is None else velocity
     s_all = arc_length(nodes)

@@ -20,7 +20,7 @@ import numpy as np
 from numba import njit
 from skimage.filters import threshold_otsu
 
-from pipeline.track.image import bilinear_at, ray_directions, steepest_fall
+from pipeline.track.image import bilinear_at, ray_directions, sample, steepest_fall
 
 
 @dataclass
@@ -472,7 +472,7 @@ def body_level(feature: np.ndarray, circle: Circle) -> float:
     ok = (x >= 0) & (x <= w - 1) & (y >= 0) & (y <= h - 1)
     if not ok.any():
         return float("nan")
-    return float(np.median([bilinear_at(feature, xi, yi, np.float32(0.0)) for xi, yi in zip(x[ok], y[ok])]))
+    return float(np.median(sample(feature, x[ok], y[ok], fill=0.0)))
 
 
 def fit_drop(feature: np.ndarray, guess: tuple[float, float, float], n_rays: int = 128,

@@ -869,7 +869,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
             cr = measure_contacts(F, state.nodes, face_half, rim if rim else 0.8, s_mid, seed, r_est,
                                   s.contact_offsets_px, s.outlier_sigma, prev_contacts, velocity=vel_c,
                                   held=any(hold.held), measured=state.measured, body_level=liquid_body,
-                                  steepest=liquid_body is not None, strip_level=state.level)
+                                  strip_level=state.level)
             n_contact += 1
             if cr is None:
                 continue
