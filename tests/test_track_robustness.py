@@ -112,6 +112,8 @@ def test_grid_points_are_what_they_say():
         pytest.approx(8.0) and sc.width_px == 768
     sc, op = grid_point("frontlit clear drop (bright rim)", "fold-open")
     assert (op.lighting, op.rim_level, op.drop_level) == ("frontlit", 0.7, 0.25)
+    sc, op = grid_point("frame rate 2/3 (drop 7.5 px a frame)", "flat")
+    assert sc.fps == pytest.approx(6667.0) and sc.n_frames == 44
     assert set(c for c, _ in POINTS) <= set(GRID_CONDITIONS)
 
 
@@ -132,6 +134,39 @@ def test_folds_at_twice_the_magnification(preset, seed):
     for key, limit in TARGETS.items():
         assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
     assert e["contact_missing"] == 0 and e["final_state_ok"]
+
+
+@pytest.mark.parametrize("seed", [3, 5])
+def test_closing_arms_at_two_thirds_the_frame_rate(seed):
+    """The grid's closing arms at 6667 frames/s (the drop 7.5 px a frame, the arms' tips up to 24 px).
+    The tips stop within two frames at the end of the fold; predicted with the last motion damped
+    they ran on 2.5 px each, and one arm's tip crossed the 7 px between the arms onto the other (4.1
+    and 87 px worst frame).  Where the result shows a lost part, the prediction with the motion's last
+    change added follows them; every target is met."""
+    from pipeline.synth import render_frames
+    from pipeline.bench.track import track_synthetic
+    sc, op = grid_point("frame rate 2/3 (drop 7.5 px a frame)", "fold-closing", seed)
+    assert sc.fps == pytest.approx(6667.0)
+    _, e = track_synthetic(sc, op, list(render_frames(sc, op, seed=seed)))
+    for key, limit in TARGETS.items():
+        assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
+    assert e["contact_missing"] == 0 and e["final_state_ok"]
+
+
+def test_contact_lines_of_a_wrap_at_half_the_frame_rate():
+    """The wrap at 5000 frames/s (the drop 10 px a frame): where the chain doubles back and is cut,
+    the last contact lines are carried onto the new chain, and the hold had measured each new line
+    against that carried one: lines measured within 1.5 px of the truth were held 9-18 px off for 6
+    frames (contact lines 10.8 px RMS, spreading_max -4.1 %).  The contact lines now meet their
+    targets; the centreline does not (1.3-1.5 px in 2-3 frames of the fast fold, docs/track.md)."""
+    from pipeline.synth import render_frames
+    from pipeline.bench.track import track_synthetic
+    sc0, op = grid_point("backlit", "fold-encapsulated", 3)
+    sc = sc0.replace(fps=5000.0, n_frames=30, impact_frame=6.37)
+    _, e = track_synthetic(sc, op, list(render_frames(sc, op, seed=3)))
+    assert e["contact_rms_px"] < TARGETS["contact_rms_px"] and e["contact_missing"] == 0
+    assert abs(e["spreading_max_err_pct"]) < TARGETS["spreading_max_err_pct"]
+    assert e["final_state_ok"]
 
 
 @pytest.mark.parametrize("seed", [5, 7])
@@ -208,17 +243,33 @@ def test_arm_beyond_the_image_is_not_cut():
     by edges would be (doubling_back), the end was pulled back into view and the part in view lost:
     95 px worst frame.  A stretch out of view is not cut: 31 px, as without the cut (an end out of
     view is a limit: docs/track.md), the warning given, the final state right, the contact lines
-    found in every frame but the last two (the chain slid 31 px along itself there)."""
+    within 1 px in every frame until the end leaves the view, and the frames left without contact
+    lines named in a warning (after the end left, the chain slid some 30 px along itself)."""
     import dataclasses
+    import re
+
+    import numpy as np
 
     from pipeline.bench.track import track_synthetic
-    from pipeline.synth import render_frames
+    from pipeline.synth import render_frames, truth_frames
     sc, op = grid_point("backlit", "fold-closing")
     sc = dataclasses.replace(sc, impact_position_mm=0.42 * sc.strip_length_mm)
     res, e = track_synthetic(sc, op, list(render_frames(sc, op, seed=3)))
-    assert any("out of view" in w for w in res.summary["warnings"])
+    out = [w for w in res.summary["warnings"] if "out of view" in w and "strip end" in w]
+    assert len(out) == 1
+    first_out = int(re.search(r"first: (\d+)", out[0]).group(1))
     assert e["centerline_worst_rms_px"] < 40.0
-    assert e["final_state_ok"] and e["contact_missing"] <= 4
+    assert e["final_state_ok"]
+    tf = truth_frames(sc).set_index("frame")
+    f = res.frames.set_index("frame")
+    before = [k for k in tf.index[tf.contact_left_mm.notna()] if k < first_out]
+    for side in ("contact_left_mm", "contact_right_mm"):
+        err = (f.loc[before, side] - tf.loc[before, side]).abs() / sc.mm_per_px
+        assert err.max() < 1.0, err.max()
+    missing = sorted(int(k) for k in f.index[f.contact_left_mm.isna()] if k in tf.index[tf.contact_left_mm.notna()])
+    if missing:
+        named = [w for w in res.summary["warnings"] if w.startswith("no contact lines found")]
+        assert len(named) == 1 and all(re.search(rf"\b{k}\b", named[0]) for k in missing), named
 
 
 @pytest.mark.parametrize("condition, seed, before", [("strip 3 px", 7, 0.64), ("R 60 px, 512 px wide", 5, 0.86)])

@@ -94,6 +94,9 @@ GRID_CONDITIONS = {
                                   strip_length_mm=8.0), {}),
     # the same scene at twice the magnification (0.01 mm/px): R 70 px, an 8 px strip, the drop 10 px a frame
     "magnification 2x (R 70 px, strip 8 px)": (dict(mm_per_px=0.01, width_px=768, height_px=384), {}),
+    # two thirds of the frame rate (6667 frames/s): the drop 7.5 px a frame, the fold over 16 frames,
+    # the arms' tips up to 24 px a frame
+    "frame rate 2/3 (drop 7.5 px a frame)": (dict(fps=6667.0), {}),
 }
 
 

@@ -731,7 +731,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
     strip_meas: list[np.ndarray | None] = [None] * n
     rim = None
     liquid_body = None
-    prev_nodes = None
+    prev_nodes = prev2_nodes = None
     falling_t: list[int] = []
     t_imp_pred = None
     r_est = None
@@ -761,12 +761,14 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
             new = _track_strip(F, state, prev_nodes if contact_started else None, s_strip, prev_contacts,
                                (a_line, b_line + 0.05), noise,
                                drop_hides=rim is not None and rim >= DROP_HIDES_STRIP * state.level,
-                               spreading=spreading)
+                               spreading=spreading, prev2_nodes=prev2_nodes if contact_started else None)
             lost = new.observed < 0.3
             if lost:
                 lost_strip.append(i)
                 new = state  # keep the last good centreline
-            prev_nodes = state.nodes
+            prev2_nodes, prev_nodes = prev_nodes, state.nodes
+            # the contact lines' last positions carried onto a chain cut where it doubled back
+            reprojected = False
             if new.cut_back and prev_contacts is not None and not lost:
                 # a stretch where the chain doubled back was cut: the arc lengths beyond it moved, so
                 # the last contact lines are placed on the new chain again (their points on the last
@@ -775,6 +777,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
                                        for c in range(2)])
                 sp, _ = project(pts, new.nodes)
                 prev_contacts, prev2_contacts = (float(sp[0]), float(sp[1])), None
+                reprojected = True
                 s_mid = 0.5 * (prev_contacts[0] + prev_contacts[1])
             state = new
             strip_nodes[i] = state.nodes.copy()
@@ -876,9 +879,13 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
             # the prediction of each side as the hold makes it (a side held last frame: without motion)
             pred_c = None if prev_contacts is None else tuple(
                 prev_contacts[k] + (0.0 if vel_c is None or hold.held[k] else vel_c[k]) for k in range(2))
+            # no jump is held against contact lines carried onto a chain cut this frame: the cut moved
+            # the arc lengths by up to a few px, the chain's end restored by the end search (5000
+            # frames/s, wrapping fold: the measured lines, within 1.5 px of the truth, held 9 px off
+            # against the carried ones for 6 frames)
             (cr.s_left, cr.s_right), released = hold.apply(
                 (cr.s_left, cr.s_right), cr.agree, prev_contacts, vel_c,
-                None if n_contact <= 3 else jump_limits(prev_contacts, prev2_contacts, r_est))
+                None if n_contact <= 3 or reprojected else jump_limits(prev_contacts, prev2_contacts, r_est))
             if released:
                 prev_contacts = None   # the motion prediction restarts from the released measurement
             elif cr.circle is not None and prev_contacts is not None and n_contact > 3 and contact_frame == i - 1:
@@ -1139,7 +1146,8 @@ def _rest_origin(strip_nodes: list, first: int, t_imp: float, rest: np.ndarray) 
 
 
 def _track_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None, s: TrackSettings,
-                 wet, floor, noise, drop_hides: bool = False, spreading: tuple = (0.0, 0.0)) -> StripState:
+                 wet, floor, noise, drop_hides: bool = False, spreading: tuple = (0.0, 0.0),
+                 prev2_nodes: np.ndarray | None = None) -> StripState:
     """The strip in a new frame (:func:`_follow_strip`), a lost dry end searched for afresh.
 
     After impact, a dry end with ``LOST_END_NODES`` or more interior nodes
@@ -1156,7 +1164,7 @@ def _track_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None
     kept the lost closing arms of the 3 px strip, 2.1 px worst frame, where
     the turn found them).
     """
-    new = _follow_strip(F, state, prev_nodes, s, wet, floor, noise, drop_hides, spreading)
+    new = _follow_strip(F, state, prev_nodes, s, wet, floor, noise, drop_hides, spreading, prev2_nodes)
     if prev_nodes is None or wet is None:
         return new
     m = new.nodes.shape[0]
@@ -1187,11 +1195,28 @@ def _track_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None
 
 
 def _follow_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None, s: TrackSettings,
-                  wet, floor, noise, drop_hides: bool = False, spreading: tuple = (0.0, 0.0)) -> StripState:
+                  wet, floor, noise, drop_hides: bool = False, spreading: tuple = (0.0, 0.0),
+                  prev2_nodes: np.ndarray | None = None) -> StripState:
     """The strip in a new frame, predicted with its last motion (after impact).
 
     The prediction moves every node by its last motion, damped (x 0.8) and
-    capped to half the normal search window.  Where the last motion was
+    capped to half the normal search window.  Where the result shows a sign
+    of a lost part (below) and the frame before the last is known
+    (``prev2_nodes``), the frame is also tracked from the prediction with
+    the last change of that motion added (constant acceleration), and that
+    result is kept where it leaves fewer interior nodes off the strip
+    (:func:`_off_strip`), or as many with its length nearer the rest length
+    by more than 0.2 % while seeing as much of the strip (within 0.01), and
+    it hides no more nodes.  The motion of a fold changes quickly against
+    the frame interval at a low frame rate or a strong magnification: at
+    6667 frames/s (the drop 7.5 px a frame, arm tips up to 24 px) the
+    closing arms' tips, stopping within two frames, were carried 2.5 px
+    further each, and one arm's tip crossed the 7 px between the arms
+    onto the other (wrap and closing fold, 6-109 px worst frame on three
+    noise draws; all now within the targets).  Not taken where the result
+    shows no such sign: the change of the motion carries the nodes' noise
+    twice over (tried in every frame, 10 points of the robustness grid's
+    104 failed, flat strips among them).  Where the last motion was
     faster than that (a dry arm turning fast), no dry part of the result
     lies hidden inside the drop's silhouette and the result shows a sign of
     a lost part (a node off the strip, a fraction of nodes with an edge
@@ -1214,11 +1239,13 @@ def _follow_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | Non
     defocus 1.5 px with exposure 0.8: the small step's tip 6.8 px short, the
     whole chain slid along itself, for two frames).
     """
-    def run(cap):
+    def run(cap, accel=None):
         pred = state
         capped = None
         if prev_nodes is not None:
             vel = state.nodes - prev_nodes
+            if accel is not None:
+                vel = vel + accel
             sp = np.hypot(vel[:, 0], vel[:, 1])
             capped = sp > cap * s.search_px
             vel = 0.8 * vel * np.minimum(1.0, cap * s.search_px / np.maximum(sp, 1e-9))[:, None]
@@ -1230,12 +1257,25 @@ def _follow_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | Non
                             capped=capped, drop_hides=drop_hides, spreading=spreading)
 
     new = run(0.5)
-    if prev_nodes is None or new.hidden_nodes > 1 or \
-            np.max(np.hypot(*(state.nodes - prev_nodes).T)) <= 0.5 * s.search_px:
+    if prev_nodes is None:
         return new
     ref = state.rest_length or state.length
     off_new = _off_strip(F, new)
-    if off_new == 0 and new.observed >= state.observed - 0.01 and _length_error(new, ref) <= 0.005:
+
+    def followed(st, off):   # no sign of a lost part
+        return off == 0 and st.observed >= state.observed - 0.01 and _length_error(st, ref) <= 0.005
+
+    if not followed(new, off_new) and prev2_nodes is not None and prev2_nodes.shape == prev_nodes.shape:
+        accel = (state.nodes - prev_nodes) - (prev_nodes - prev2_nodes)
+        acc = run(0.5, accel)
+        off_acc = _off_strip(F, acc)
+        if acc.hidden_nodes <= max(1, new.hidden_nodes) and (
+                off_acc < off_new or (off_acc == off_new and acc.observed >= new.observed - 0.01
+                                      and _length_error(acc, ref) + ACCEL_LENGTH_GAIN < _length_error(new, ref))):
+            new, off_new = acc, off_acc
+    if new.hidden_nodes > 1 or np.max(np.hypot(*(state.nodes - prev_nodes).T)) <= 0.5 * s.search_px:
+        return new
+    if followed(new, off_new):
         return new   # no sign of a lost part: the small step followed
     alt = run(2.0)
     if alt.hidden_nodes > 1:
@@ -1247,6 +1287,11 @@ def _follow_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | Non
     if new.held and not alt.held and len_ok and alt.observed >= new.observed - 0.01:
         return alt   # the small step lost an end (its length held), the larger one kept it, seeing as much
     return alt if len_ok and alt.observed > new.observed + 0.01 else new
+
+
+#: the prediction with the motion's last change (see _follow_strip) is kept, with as many nodes off the
+#: strip, where its length is nearer the rest length by more than this (relative)
+ACCEL_LENGTH_GAIN = 0.002
 
 
 def _length_error(st: StripState, ref: float) -> float:
