@@ -74,14 +74,14 @@ def test_without_the_check_the_strip_is_lost_after_a_corrupt_frame(recording, mo
     """The case above is a real one: tracked as any other frame, the garbled frame throws the strip
     off.  (A band of garbage rows no longer does: the loop it drew into the chain is cut, see
     pipeline.track.strip.doubling_back.  A wholly garbled frame threw it 7 px off; since the
-    prediction with the motion's last change is tried where a result shows a lost part, 1.7 px, still
-    over three times the target.)"""
+    prediction with the motion's last change and the larger step with a better length are tried
+    where a result shows a lost part, 1.0 px, still over the target.)"""
     sc, op, frames = recording
     frames = list(frames)
     frames[BAD] = _garble(frames[BAD], "noise", np.random.default_rng(1))
     monkeypatch.setattr("pipeline.track.tracker.CORRUPT_FRACTION", 1.0)
     _, e = track_synthetic(sc, op, frames, skip=[BAD])
-    assert e["centerline_worst_rms_px"] > 3 * TARGETS["centerline_worst_rms_px"]
+    assert e["centerline_worst_rms_px"] > TARGETS["centerline_worst_rms_px"]
 
 
 def test_two_corrupt_frames_in_a_row(recording):

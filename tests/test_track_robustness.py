@@ -153,6 +153,24 @@ def test_closing_arms_at_two_thirds_the_frame_rate(seed):
     assert e["contact_missing"] == 0 and e["final_state_ok"]
 
 
+@pytest.mark.parametrize("seed", [3, 11])
+def test_wrap_with_a_short_dry_arm(seed):
+    """The liquid spreading further one way: the wrap's dry arms 62 and 18 px.  The short arm turns
+    8 px a frame; the small step's tip was bent across it (its nodes next to the contact line,
+    darkened by the meniscus, kept the tip off the arm's axis) and its end found short, and the chain
+    stayed 3 % short to the end (5.0-5.1 px worst frame).  The tip now goes on the axis of the clean
+    nodes next to it, and a larger step whose length is nearer the rest length is taken: every
+    target is met."""
+    from pipeline.synth import render_frames
+    from pipeline.bench.track import track_synthetic
+    sc, op = grid_point("asymmetric spreading (dry arms 62 / 18 px)", "fold-encapsulated", seed)
+    assert sc.contact_asymmetry == pytest.approx(0.2)
+    _, e = track_synthetic(sc, op, list(render_frames(sc, op, seed=seed)))
+    for key, limit in TARGETS.items():
+        assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
+    assert e["contact_missing"] == 0 and e["final_state_ok"]
+
+
 def test_contact_lines_of_a_wrap_at_half_the_frame_rate():
     """The wrap at 5000 frames/s (the drop 10 px a frame): where the chain doubles back and is cut,
     the last contact lines are carried onto the new chain, and the hold had measured each new line

@@ -97,6 +97,9 @@ GRID_CONDITIONS = {
     # two thirds of the frame rate (6667 frames/s): the drop 7.5 px a frame, the fold over 16 frames,
     # the arms' tips up to 24 px a frame
     "frame rate 2/3 (drop 7.5 px a frame)": (dict(fps=6667.0), {}),
+    # the liquid spreading further one way (contact_asymmetry 0.2): the wrap's dry arms 62 and 18 px,
+    # the frame 288 px tall so that the long arm stays in view
+    "asymmetric spreading (dry arms 62 / 18 px)": (dict(contact_asymmetry=0.2, height_px=288), {}),
 }
 
 

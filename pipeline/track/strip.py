@@ -1908,7 +1908,7 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         # the tip nodes follow the prediction's shape (bent on a fast-turning arm): put them on
         # the strip's axis observed next to them, so that the end is searched along the strip
         if capped is not None and capped.any():
-            nodes = _tips_on_axis(nodes, paired, tip, nfit, capped)
+            nodes = _tips_on_axis(nodes, paired, tip, nfit, capped, min_span=TIP_AXIS_MIN_NODES)
         if floor is not None:
             # an end lying on the support: its tip nodes (no profile of their own) on the axis of the
             # strip seen resting next to them.  The support only stops the strip from below, so the
@@ -2451,8 +2451,13 @@ def _principal_axis(p):
     return cx, cy, np.cos(th), np.sin(th)
 
 
+#: a fast-turning arm's tip is put on the axis of the nodes next to it where at least this many of
+#: them (up to the span) have both edges clean (see _tips_on_axis)
+TIP_AXIS_MIN_NODES = 3
+
+
 def _tips_on_axis(nodes: np.ndarray, paired: np.ndarray, tip: int, span: int,
-                  capped: np.ndarray | None = None) -> np.ndarray:
+                  capped: np.ndarray | None = None, min_span: int | None = None) -> np.ndarray:
     """The unobserved tip nodes of each end put on the strip's axis next to them.
 
     The ``tip`` end nodes have no profile of their own (their normals cross
@@ -2466,8 +2471,11 @@ def _tips_on_axis(nodes: np.ndarray, paired: np.ndarray, tip: int, span: int,
     clean (the strip against the background on both sides: its own axis,
     not an edge shared with the drop's outline), the tip nodes are placed on
     the straight line fitted to those nodes (principal axis), at their node
-    spacing.  Elsewhere (an end on or inside the drop's
-    silhouette) the tip is left as it is.
+    spacing; with ``min_span``, where the run of such nodes from the tip
+    inward is at least that long, on the line fitted to that run (a short
+    dry arm, 18 px, whose nodes next to the contact line the meniscus
+    darkens: its tip had been left bent across the arm).  Elsewhere (an end
+    on or inside the drop's silhouette) the tip is left as it is.
 
     Parameters
     ----------
@@ -2479,6 +2487,9 @@ def _tips_on_axis(nodes: np.ndarray, paired: np.ndarray, tip: int, span: int,
         Tip nodes at each end.
     span : int
         Nodes inward of the tip the axis is fitted to.
+    min_span : int, optional
+        Fewest such nodes (a run from the tip inward) the axis may be fitted
+        to (default: ``span``).
 
     Returns
     -------
@@ -2491,25 +2502,28 @@ def _tips_on_axis(nodes: np.ndarray, paired: np.ndarray, tip: int, span: int,
     use_capped = capped is not None
     cap = np.ascontiguousarray(capped if use_capped else paired, dtype=np.bool_)
     return _tips_on_axis_kernel(nodes, np.ascontiguousarray(paired, dtype=np.bool_), int(tip), int(span),
-                                cap, use_capped)
+                                cap, use_capped, int(span if min_span is None else min(span, min_span)))
 
 
 @njit(cache=True)
-def _tips_on_axis_kernel(nodes, paired, tip, span, capped, use_capped):
+def _tips_on_axis_kernel(nodes, paired, tip, span, capped, use_capped, min_span):
     """Both ends of :func:`_tips_on_axis`."""
     m = nodes.shape[0]
     out = nodes.copy()
     for side in range(2):
-        s0 = tip if side == 0 else m - tip - span
-        ok = True
-        for i in range(s0, s0 + span):
+        # the run of paired nodes next to the tip, up to span (at least min_span of them)
+        run = 0
+        for j in range(span):
+            i = tip + j if side == 0 else m - tip - 1 - j
             if not paired[i]:
-                ok = False
                 break
-        if not ok:
+            run += 1
+        if run < min_span:
             continue
+        s0 = tip if side == 0 else m - tip - run
+        span_s = run
         if use_capped:
-            n0, n1 = (0, tip + span) if side == 0 else (m - tip - span, m)
+            n0, n1 = (0, tip + span_s) if side == 0 else (m - tip - span_s, m)
             any_c = False
             for i in range(n0, n1):
                 if capped[i]:
@@ -2517,12 +2531,12 @@ def _tips_on_axis_kernel(nodes, paired, tip, span, capped, use_capped):
                     break
             if not any_c:
                 continue   # the prediction moved this end as it was: not bent
-        cx, cy, ux, uy = _principal_axis(nodes[s0:s0 + span])
+        cx, cy, ux, uy = _principal_axis(nodes[s0:s0 + span_s])
         gap = 0.0   # the node spacing there
-        for i in range(s0 + 1, s0 + span):
+        for i in range(s0 + 1, s0 + span_s):
             gap += np.hypot(nodes[i, 0] - nodes[i - 1, 0], nodes[i, 1] - nodes[i - 1, 1])
-        gap /= span - 1
-        inner, outer = (s0, s0 + span - 1) if side == 0 else (s0 + span - 1, s0)
+        gap /= span_s - 1
+        inner, outer = (s0, s0 + span_s - 1) if side == 0 else (s0 + span_s - 1, s0)
         if (nodes[inner, 0] - nodes[outer, 0]) * ux + (nodes[inner, 1] - nodes[outer, 1]) * uy < 0:
             ux, uy = -ux, -uy   # pointing out of the chain at this end
         proj = (nodes[inner, 0] - cx) * ux + (nodes[inner, 1] - cy) * uy

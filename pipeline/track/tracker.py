@@ -1233,7 +1233,12 @@ def _follow_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | Non
     step's when it sees more of the strip (fraction of nodes with an edge,
     by more than 0.01), its length is within 1 % of the rest length or
     nearer it than the smaller step's (a held length, an end lost, counting
-    as 3 % off: :func:`_length_error`) and it hides at most one node; also
+    as 3 % off: :func:`_length_error`) and it hides at most one node, or
+    when it sees as much (within 0.01) with its length nearer the rest
+    length by more than ``LENGTH_GAIN`` (a short dry arm, 18 px, turning 8
+    px a frame: the small step's tip bent across the arm and its end found
+    short, 2.6 px and then 5 px, the chain 2 % short for the rest of the
+    recording, while the larger step's length was within 0.4 %); also
     when it sees nearly as much (within 0.01) with its length so kept while
     the smaller step's was held (a fast wrapping arm blurred by its motion,
     defocus 1.5 px with exposure 0.8: the small step's tip 6.8 px short, the
@@ -1271,7 +1276,7 @@ def _follow_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | Non
         off_acc = _off_strip(F, acc)
         if acc.hidden_nodes <= max(1, new.hidden_nodes) and (
                 off_acc < off_new or (off_acc == off_new and acc.observed >= new.observed - 0.01
-                                      and _length_error(acc, ref) + ACCEL_LENGTH_GAIN < _length_error(new, ref))):
+                                      and _length_error(acc, ref) + LENGTH_GAIN < _length_error(new, ref))):
             new, off_new = acc, off_acc
     if new.hidden_nodes > 1 or np.max(np.hypot(*(state.nodes - prev_nodes).T)) <= 0.5 * s.search_px:
         return new
@@ -1286,12 +1291,17 @@ def _follow_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | Non
     len_ok = abs(alt.length / ref - 1.0) <= max(0.01, _length_error(new, ref))
     if new.held and not alt.held and len_ok and alt.observed >= new.observed - 0.01:
         return alt   # the small step lost an end (its length held), the larger one kept it, seeing as much
-    return alt if len_ok and alt.observed > new.observed + 0.01 else new
+    if len_ok and alt.observed > new.observed + 0.01:
+        return alt
+    if alt.observed >= new.observed - 0.01 and _length_error(alt, ref) + LENGTH_GAIN < _length_error(new, ref):
+        return alt   # as much seen, the length nearer the rest length (a short dry arm turning fast)
+    return new
 
 
-#: the prediction with the motion's last change (see _follow_strip) is kept, with as many nodes off the
-#: strip, where its length is nearer the rest length by more than this (relative)
-ACCEL_LENGTH_GAIN = 0.002
+#: of two results of a frame with as many nodes off the strip, seeing as much of it, the one from the
+#: prediction with the motion's last change or with the larger step (see _follow_strip) is kept where
+#: its length is nearer the rest length by more than this (relative)
+LENGTH_GAIN = 0.002
 
 
 def _length_error(st: StripState, ref: float) -> float:
