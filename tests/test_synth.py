@@ -533,6 +533,23 @@ def test_frontlit_look():
     assert ix - 60 < -5 and iy - 60 < -5                              # highlight up and left
 
 
+def test_textured_backlight_is_static_and_of_the_given_strength():
+    """Optics.texture: a static pattern on the illumination, the same in every frame, its relative
+    standard deviation the one given (over the background), smoothed over texture_px."""
+    sc = Scenario(impact_frame=20.0)
+    op = CLEAN.replace(texture=0.1, texture_px=6.0, gradient_x=0.0, gradient_y=0.0)
+    r = Renderer(sc, op, seed=4)
+    plain = Renderer(sc, CLEAN.replace(gradient_x=0.0, gradient_y=0.0), seed=4)
+    a, b, p2, p3 = r.ideal(2), r.ideal(3), plain.ideal(2), plain.ideal(3)
+    bg = (p2 == op.background_level) & (p3 == op.background_level)   # background in both frames
+    assert bg.mean() > 0.5
+    rel = a / p2 - 1.0
+    assert np.std(rel[bg]) == pytest.approx(0.1, rel=0.25)
+    assert np.allclose(a[bg], b[bg])                                 # static
+    # smoothed: neighbouring pixels correlate (a 6 px Gaussian: about 0.99 one px apart)
+    assert np.corrcoef(rel[:, :-1].ravel(), rel[:, 1:].ravel())[0, 1] > 0.95
+
+
 def test_clear_drop_bright_rim_look():
     """A clear drop front-lit (rim_level): the rim's level within rim_width R of the free surface,
     the body's beyond it, the background outside, for the falling disc and for the liquid on the

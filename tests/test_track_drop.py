@@ -91,6 +91,29 @@ def test_no_drop_gives_none():
     assert rough_drop(f, allowed) is None
 
 
+def test_rough_drop_on_a_textured_backlight():
+    """A static pattern on the backlight (10 % of its level, over 6 px: a grainy diffuser, specks
+    on the optics) spreads the background so far that Otsu's threshold, between it and the drop,
+    fell short of five of its sigmas: no drop was found in any frame.  Each blob is now judged by its
+    own mean level: the drop is found; a patch of the pattern alone is not taken for one."""
+    import cv2
+    rng = np.random.default_rng(6)
+    tex = cv2.GaussianBlur(rng.standard_normal((256, 512)).astype(np.float32), (0, 0), 6.0)
+    tex = 1.0 + 0.1 * tex / tex.std()
+    allowed = np.zeros((256, 512), bool)
+    allowed[:190] = True
+    x, y, r = 251.3, 92.6, 30.0
+    for drop in ((x, y, r), None):
+        img = _frame(drop, rng).astype(np.float64) * tex
+        img = np.clip(np.round(img), 0, 255).astype(np.uint8)
+        f = make_normalizer(img, 255)(img)
+        guess = rough_drop(f, allowed)
+        if drop is None:
+            assert guess is None
+        else:
+            assert guess is not None and np.hypot(guess[0] - x, guess[1] - y) < 3.0 and abs(guess[2] - r) < 0.2 * r
+
+
 def test_contact_lines_hold_far_jumps_but_follow_fast_spreading():
     """Continuity of the contact lines: a jump is judged from the prediction prev + damped last motion."""
     from pipeline.track.contact import VELOCITY_DAMPING, contact_velocity, hold_jumps

@@ -28,6 +28,9 @@ POINTS = [
     ("frontlit clear drop (bright rim)", "flat"),
     ("frontlit clear drop (bright rim)", "fold-open"),
     ("frontlit clear drop (bright rim)", "fold-encapsulated"),
+    # a static pattern on the backlight, 10 % over 6 px: "no drop found" in every frame (Otsu's
+    # threshold between the spread background and the drop fell short of five of its sigmas)
+    ("textured backlight 10 %", "fold-closing"),
     ("no support", "fold-open"),
     ("dust 10", "fold-open"),
     ("vignetting 0.4", "flat"),

@@ -100,6 +100,8 @@ GRID_CONDITIONS = {
     # the liquid spreading further one way (contact_asymmetry 0.2): the wrap's dry arms 62 and 18 px,
     # the frame 288 px tall so that the long arm stays in view
     "asymmetric spreading (dry arms 62 / 18 px)": (dict(contact_asymmetry=0.2, height_px=288), {}),
+    # a static pattern on the backlight (a grainy diffuser, specks on the optics): 10 % over 6 px
+    "textured backlight 10 %": ({}, dict(texture=0.1)),
 }
 
 

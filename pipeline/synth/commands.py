@@ -22,6 +22,7 @@ _OPTICS_OPTS = {
     "bit_depth": "bit_depth", "support": "support", "dust": "dust", "vignetting": "vignetting",
     "jpeg_quality": "jpeg_quality", "gradient": "gradient_x", "drop_level": "drop_level",
     "rim_level": "rim_level", "rim_width": "rim_width", "spot_size": "spot_size", "sharpen": "sharpen",
+    "texture": "texture",
 }
 
 
@@ -92,6 +93,9 @@ def register(sub) -> None:
                         "against a dark background; use a low --drop-level)")
     o.add_argument("--rim-width", type=float, help="the rim's width, fraction of the drop's radius")
     o.add_argument("--sharpen", type=float, help="a camera's edge enhancement: unsharp-mask amount (0: none)")
+    o.add_argument("--texture", type=float,
+                   help="a static pattern on the backlight (grainy diffuser, specks on the optics): its relative "
+                        "standard deviation, smoothed over 6 px")
     o.add_argument("--spot-size", type=float,
                    help="refraction spot (backlit) or highlight (front-lit) size, fraction of the radius")
     w = p.add_argument_group("writer options (see docs/io.md)")

@@ -56,6 +56,12 @@ class Optics:
         Relative change of the illumination from one side of the image to the other.
     vignetting : float
         Relative darkening at the image corners (quadratic in the radius).
+    texture : float
+        A static pattern on the illumination (a grainy diffuser, specks on the
+        optics): Gaussian noise smoothed over ``texture_px``, scaled to this
+        standard deviation (relative); the same in every frame.  0: none.
+    texture_px : float
+        The pattern's smoothing (Gaussian sigma, px).
     defocus_px : float
         Sigma of the Gaussian point-spread function, px (0: sharp).
     exposure : float
@@ -97,6 +103,8 @@ class Optics:
     gradient_x: float = 0.06
     gradient_y: float = 0.03
     vignetting: float = 0.0
+    texture: float = 0.0
+    texture_px: float = 6.0
     defocus_px: float = 0.6
     exposure: float = 0.25
     noise: float = 0.02
@@ -130,7 +138,8 @@ class Optics:
         for name, lo, hi in (("spot_size", 0.0, 2.0), ("defocus_px", 0.0, 50.0), ("exposure", 0.0, 1.0),
                              ("noise", 0.0, 0.5), ("shot_fraction", 0.0, 1.0), ("vignetting", 0.0, 0.9),
                              ("gradient_x", -1.0, 1.0), ("reflectivity", 0.0, 1.0), ("gradient_y", -1.0, 1.0),
-                             ("dust_size_px", 0.2, 50.0), ("sharpen", 0.0, 5.0), ("sharpen_px", 0.3, 20.0)):
+                             ("dust_size_px", 0.2, 50.0), ("sharpen", 0.0, 5.0), ("sharpen_px", 0.3, 20.0),
+                             ("texture", 0.0, 0.3), ("texture_px", 0.5, 100.0)):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
                 raise ParameterError(f"{name} must be in [{lo}, {hi}], got {v!r}", source=src)

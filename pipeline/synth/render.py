@@ -109,6 +109,12 @@ class Renderer:
         xn, yn = xx / max(w - 1, 1) - 0.5, yy / max(h - 1, 1) - 0.5
         r2 = ((xx - (w - 1) / 2) ** 2 + (yy - (h - 1) / 2) ** 2) / (((w - 1) / 2) ** 2 + ((h - 1) / 2) ** 2)
         self.illum = (1.0 + op.gradient_x * xn + op.gradient_y * yn) * (1.0 - op.vignetting * r2)
+        if op.texture > 0:
+            # a static pattern on the illumination, drawn from its own stream (the noise draws unchanged)
+            pat = np.random.default_rng([self.seed, 7321]).standard_normal((h, w))
+            pat = cv2.GaussianBlur(pat, (0, 0), sigmaX=op.texture_px, sigmaY=op.texture_px,
+                                   borderType=cv2.BORDER_REFLECT)
+            self.illum = self.illum * (1.0 + op.texture * pat / max(float(pat.std()), 1e-12))
         if op.support == "none":
             self.c_sup = np.zeros((h, 1))
         else:

@@ -206,6 +206,8 @@ def _robust_circle(x, y, outlier_sigma, rounds):
 
 #: smoothing (Gaussian sigma, px) of the feature map for the rough drop position
 ROUGH_SMOOTH_PX = 2.0
+#: the least contrast (fraction of the range) of a drop over the background's median for rough_drop
+ROUGH_MIN_CONTRAST = 0.04
 
 
 def fill_holes(mask: np.ndarray) -> np.ndarray:
@@ -248,14 +250,20 @@ def rough_drop(feature: np.ndarray, allowed: np.ndarray, min_radius_px: float = 
     thr = float(threshold_otsu(vals))
     bg = float(np.median(vals))
     spread = 1.4826 * float(np.median(np.abs(vals - bg))) + 1e-6
-    if thr - bg < max(0.04, 5 * spread):
+    if thr - bg < ROUGH_MIN_CONTRAST:
         return None
+    # a blob counts where its mean level stands clear of the background's spread (5 sigma).  Asked of
+    # Otsu's threshold instead, a textured backlight (a static pattern of 10 % of the level over 6 px)
+    # spread the background so far that the threshold, between it and a drop at 0.9, fell short of
+    # it: "no drop found" in every frame
+    clear = max(ROUGH_MIN_CONTRAST, 5 * spread)
     mask = ((feature > thr) & allowed).astype(np.uint8)
     # holes filled: a backlit drop's refraction spot, and a front-lit drop seen as a bright rim
     # around a body as dark as the background (a ring fills a fifth of its box: it had been
     # passed over, and no drop followed)
     mask = fill_holes(mask)
     n, labels, stats, cent = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    level_sum = np.bincount(labels.ravel(), weights=feature.ravel(), minlength=n)
     best = None
     for i in range(1, n):
         x0, y0, w, h, area = stats[i]
@@ -266,6 +274,8 @@ def rough_drop(feature: np.ndarray, allowed: np.ndarray, min_radius_px: float = 
         fill = area / max(1.0, w * h)
         if fill < 0.3 or max(w, h) > 3.0 * max(1, min(w, h)) + 4:
             continue
+        if level_sum[i] / area - bg < clear:
+            continue   # a patch of the background's own spread, not a drop
         if best is None or area > best[0]:
             best = (area, x0 + w / 2.0 - 0.5, y0 + h / 2.0 - 0.5, r_box, (x0, y0, w, h))
     if best is None:
