@@ -190,6 +190,22 @@ def test_contact_lines_of_a_wrap_at_half_the_frame_rate():
     assert e["final_state_ok"]
 
 
+@pytest.mark.parametrize("preset,seed", [("fold-open", 7), ("fold-encapsulated", 5), ("fold-closing", 5)])
+def test_frontlit_defocused_ends_found_on_three_lines(preset, seed):
+    """Front light with a 1.2 px defocus: the strip's level is under 20 noise sigmas, and a lifted
+    end found on a single line along the strip moved by +-0.5 px frame to frame; the chain slid along
+    itself by that (0.62-0.63 px worst frame on the open fold and the closing arms, spreading_max
+    +1.18 % on the wrap).  Any end standing clear is now found on the mean of three lines across it
+    where the noise is that high: every target is met."""
+    from pipeline.synth import render_frames
+    from pipeline.bench.track import track_synthetic
+    sc, op = grid_point("frontlit + defocus 1.2 px", preset, seed)
+    _, e = track_synthetic(sc, op, list(render_frames(sc, op, seed=seed)))
+    for key, limit in TARGETS.items():
+        assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
+    assert e["contact_missing"] == 0 and e["final_state_ok"]
+
+
 @pytest.mark.parametrize("seed", [5, 7])
 def test_frontlit_defocused_wrap_spreading(seed):
     """Front light, defocus 0.9 px, the wrapping fold: while the free surface is flat the contact

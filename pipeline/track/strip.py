@@ -1423,6 +1423,10 @@ def _median(x: np.ndarray) -> float:
 #: the profile along the strip at an end is the mean of three lines: along the centreline and this
 #: fraction of the strip's thickness either side of it
 END_ACROSS = 0.25
+#: ... for every end standing clear (not only one resting on the support) where the feature map's noise
+#: exceeds this fraction of the strip's level: 0.058-0.07 front-lit, 0.056 backlit at noise 4 %,
+#: 0.030-0.034 backlit at the targets' noise (2 %), with or without defocus
+NOISY_END = 0.045
 #: a spread end's profile along the strip is the mean of five lines: along the centreline and one and
 #: two times this fraction of the smear's width either side of it
 SPREAD_ACROSS = 0.15
@@ -1456,7 +1460,8 @@ def find_ends(feature: np.ndarray, nodes: np.ndarray, level: float, search: floa
     across : (left, right)
         Offset (px) across the strip of two more lines along it, either side
         of the centreline, whose mean profile is used at an end standing
-        clear and not spread (an end resting on the support); 0: one line.
+        clear and not spread (an end resting on the support, or any end of a
+        noisy strip: see ``NOISY_END``); 0: one line.
     spread_across : (left, right)
         Width (px) of a spread end's smear across the arm (0: unknown): at an
         end standing clear and spread, the profile is the mean of five lines
@@ -1946,6 +1951,12 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
                 lift = floor[0] * nodes[:, 0] + floor[1] - nodes[:, 1]
                 across = tuple(END_ACROSS * thickness if np.all(np.abs(lift[sl]) < FLOOR_SNAP_PX + 0.5) else 0.0
                                for sl in (slice(0, tip + 1), slice(m - tip - 1, m)))
+            if noise is not None and noise > NOISY_END * state.level:
+                # a strip whose level is under 1 / NOISY_END noise sigmas (front light, or noise 4 %):
+                # any end standing clear, lifted too, is found on the three lines (a single line's
+                # crossing moved the front-lit defocused arms' tips by +-0.5 px frame to frame, and the
+                # chain slid along itself by that: 0.57-0.63 px worst frame)
+                across = (END_ACROSS * thickness, END_ACROSS * thickness)
             el, er, clear_l, clear_r = find_ends(feature, nodes, state.level, search, end_levels=end_levels,
                                                  clear=True, across=across, spread_across=end_widths)
             el, er = clamp(float(el), -search, search), clamp(float(er), -search, search)
