@@ -120,6 +120,13 @@ def test_grid_points_are_what_they_say():
     assert set(c for c, _ in POINTS) <= set(GRID_CONDITIONS)
 
 
+def _assert_every_target(e: dict) -> None:
+    """Every target of the grid (TARGETS) met by the errors ``e`` of one run, no contact line missing,
+    the final state right."""
+    for key, limit in TARGETS.items():
+        assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
+    assert e["contact_missing"] == 0 and e["final_state_ok"]
+
 @pytest.mark.parametrize("preset,seed", [("fold-encapsulated", 3), ("fold-encapsulated", 7), ("fold-closing", 7)])
 def test_folds_at_twice_the_magnification(preset, seed):
     """The grid's folds at 0.01 mm/px (R 70 px, an 8 px strip, 768 x 384 frames, the drop 10 px a
@@ -134,9 +141,7 @@ def test_folds_at_twice_the_magnification(preset, seed):
     sc = Scenario(**{**GRID_BASE, **GRID_PRESETS[preset], "width_px": 768, "height_px": 384, "mm_per_px": 0.01})
     op = Optics(noise=0.02)
     _, e = track_synthetic(sc, op, list(render_frames(sc, op, seed=seed)))
-    for key, limit in TARGETS.items():
-        assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
-    assert e["contact_missing"] == 0 and e["final_state_ok"]
+    _assert_every_target(e)
 
 
 @pytest.mark.parametrize("seed", [3, 5])
@@ -151,9 +156,7 @@ def test_closing_arms_at_two_thirds_the_frame_rate(seed):
     sc, op = grid_point("frame rate 2/3 (drop 7.5 px a frame)", "fold-closing", seed)
     assert sc.fps == pytest.approx(6667.0)
     _, e = track_synthetic(sc, op, list(render_frames(sc, op, seed=seed)))
-    for key, limit in TARGETS.items():
-        assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
-    assert e["contact_missing"] == 0 and e["final_state_ok"]
+    _assert_every_target(e)
 
 
 @pytest.mark.parametrize("seed", [3, 11])
@@ -169,9 +172,7 @@ def test_wrap_with_a_short_dry_arm(seed):
     sc, op = grid_point("asymmetric spreading (dry arms 62 / 18 px)", "fold-encapsulated", seed)
     assert sc.contact_asymmetry == pytest.approx(0.2)
     _, e = track_synthetic(sc, op, list(render_frames(sc, op, seed=seed)))
-    for key, limit in TARGETS.items():
-        assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
-    assert e["contact_missing"] == 0 and e["final_state_ok"]
+    _assert_every_target(e)
 
 
 def test_contact_lines_of_a_wrap_at_half_the_frame_rate():
@@ -201,9 +202,7 @@ def test_frontlit_defocused_ends_found_on_three_lines(preset, seed):
     from pipeline.bench.track import track_synthetic
     sc, op = grid_point("frontlit + defocus 1.2 px", preset, seed)
     _, e = track_synthetic(sc, op, list(render_frames(sc, op, seed=seed)))
-    for key, limit in TARGETS.items():
-        assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
-    assert e["contact_missing"] == 0 and e["final_state_ok"]
+    _assert_every_target(e)
 
 
 @pytest.mark.parametrize("seed", [5, 7])
@@ -218,9 +217,7 @@ def test_frontlit_defocused_wrap_spreading(seed):
     sc, op = grid_point("frontlit", "fold-encapsulated", seed)
     op = op.replace(defocus_px=0.9)
     _, e = track_synthetic(sc, op, list(render_frames(sc, op, seed=seed)))
-    for key, limit in TARGETS.items():
-        assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
-    assert e["contact_missing"] == 0 and e["final_state_ok"]
+    _assert_every_target(e)
 
 
 @pytest.mark.parametrize("lighting", ["backlit", "frontlit"])
@@ -562,9 +559,7 @@ def test_lamp_flicker_and_exposure_jitter(lighting, amplitude, jitter):
                        gravity_m_s2=sc.gravity_m_s2, strip_thickness_mm=sc.strip_thickness_mm,
                        full_scale=op.full_scale)
     e = _errors(sc, op, res, tf, truth_centerline(sc), truth_summary(sc, tf, op))
-    for key, limit in TARGETS.items():
-        assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
-    assert e["contact_missing"] == 0 and e["final_state_ok"]
+    _assert_every_target(e)
     # a frame's gain is no corruption (the first frame's check rescales the raw frames to their range)
     assert not [w for w in res.summary["warnings"] if "corrupt" in w]
 
@@ -595,9 +590,7 @@ def test_tone_curve_given_in_the_metadata(condition, preset, gamma):
     res = track_frames(frames, intensity_gamma=gamma, **kw)
     assert res.summary["intensity_gamma"] == gamma
     e = _errors(sc, op, res, tf, truth_centerline(sc), truth)
-    for key, limit in TARGETS.items():
-        assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
-    assert e["contact_missing"] == 0 and e["final_state_ok"]
+    _assert_every_target(e)
 
 
 @pytest.mark.parametrize("preset", ["fold-encapsulated", "fold-closing"])
@@ -626,9 +619,7 @@ def test_hot_pixels(preset):
     assert 100 < res.summary["stuck_pixels"] <= 300
     assert any("stuck pixel" in w for w in res.summary["warnings"])
     e = _errors(sc, op, res, tf, truth_centerline(sc), truth_summary(sc, tf, op))
-    for key, limit in TARGETS.items():
-        assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
-    assert e["contact_missing"] == 0 and e["final_state_ok"]
+    _assert_every_target(e)
 
 
 def _with_bar(frames, full_scale, where, rows=14):
@@ -669,9 +660,7 @@ def test_burnt_in_information_bar(preset, where):
     assert max(abs(a - b) for a, b in zip(res.summary["origin_px"], ref.summary["origin_px"])) < 0.05
     tf = truth_frames(sc)
     e = _errors(sc, op, res, tf, truth_centerline(sc), truth_summary(sc, tf, op))
-    for key, limit in TARGETS.items():
-        assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
-    assert e["contact_missing"] == 0 and e["final_state_ok"]
+    _assert_every_target(e)
 
 
 def test_wrapped_strip_where_it_leaves_the_support():
