@@ -99,6 +99,26 @@ def test_synth_clear_drop_options_reach_the_frames(tmp_path):
     assert ring > 0.6 and abs(body - 0.2) < 0.05
 
 
+def test_synth_texture_option_reaches_the_frames(tmp_path):
+    """--texture: over the background of the first frame (noise 0) the frame with it departs from the
+    one without by about the given fraction; an impossible strength is refused."""
+    levels = {}
+    for tex in ("0", "0.1"):
+        out = tmp_path / f"t{tex}"
+        rc = main(["synth", "--out", str(out) + "/", "--frames", "14", "--noise", "0", "--gradient", "0",
+                   "--texture", tex])
+        assert rc == 0
+        with open_recording(out) as rec:
+            f = rec.get_frame(0).astype(float)
+        levels[tex] = f
+    plain = levels["0"]
+    bg = np.abs(plain - np.median(plain)) <= 3.0      # the background (a gradient of 3 % down the image)
+    assert bg.mean() > 0.5
+    rel = levels["0.1"][bg] / plain[bg] - 1.0
+    assert np.std(rel[np.isfinite(rel)]) == pytest.approx(0.1, rel=0.3)
+    assert main(["synth", "--out", str(tmp_path / "bad") + "/", "--texture", "0.9"]) == 2
+
+
 def test_synth_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys):
     out = tmp_path / "bad.avi"
     rc = main(["synth", "--out", str(out), "--radius-mm", "-1"])
