@@ -159,6 +159,19 @@ def test_closing_arms_at_two_thirds_the_frame_rate(seed):
     _assert_every_target(e)
 
 
+def test_wrap_at_two_thirds_the_frame_rate():
+    """The grid's wrap at 6667 frames/s, draw 11: the wet strip lifting off under the drop was
+    predicted 2-2.4 px off; its lone lower edge (the upper face is under the liquid) lay beyond the
+    1.5 px a lone edge may move, the stretch was left to the interpolation and kinked 3.3 px (1.0 px
+    worst frame, length 1.2 % off).  Inside the wet zone the edge may now lie half the node's
+    predicted move away: every target is met."""
+    from pipeline.synth import render_frames
+    from pipeline.bench.track import track_synthetic
+    sc, op = grid_point("frame rate 2/3 (drop 7.5 px a frame)", "fold-encapsulated", 11)
+    _, e = track_synthetic(sc, op, list(render_frames(sc, op, seed=11)))
+    _assert_every_target(e)
+
+
 @pytest.mark.parametrize("seed", [3, 11])
 def test_wrap_with_a_short_dry_arm(seed):
     """The liquid spreading further one way: the wrap's dry arms 62 and 18 px.  The short arm turns
@@ -175,17 +188,20 @@ def test_wrap_with_a_short_dry_arm(seed):
     _assert_every_target(e)
 
 
-def test_contact_lines_of_a_wrap_at_half_the_frame_rate():
+@pytest.mark.parametrize("seed", [3, 5])
+def test_contact_lines_of_a_wrap_at_half_the_frame_rate(seed):
     """The wrap at 5000 frames/s (the drop 10 px a frame): where the chain doubles back and is cut,
     the last contact lines are carried onto the new chain, and the hold had measured each new line
     against that carried one: lines measured within 1.5 px of the truth were held 9-18 px off for 6
-    frames (contact lines 10.8 px RMS, spreading_max -4.1 %).  The contact lines now meet their
-    targets; the centreline does not (1.3-1.5 px in 2-3 frames of the fast fold, docs/track.md)."""
+    frames (draw 3: contact lines 10.8 px RMS, spreading_max -4.1 %).  On draw 5 the lines were then
+    taken 8 px up the arms after such a cut (5.4 px RMS), until the wet strip's lone lower edge could
+    lie half its predicted move from the prediction.  The contact lines now meet their targets; the
+    centreline does not (1.3-1.6 px in 2-3 frames of the fast fold, docs/track.md)."""
     from pipeline.synth import render_frames
     from pipeline.bench.track import track_synthetic
-    sc0, op = grid_point("backlit", "fold-encapsulated", 3)
+    sc0, op = grid_point("backlit", "fold-encapsulated", seed)
     sc = sc0.replace(fps=5000.0, n_frames=30, impact_frame=6.37)
-    _, e = track_synthetic(sc, op, list(render_frames(sc, op, seed=3)))
+    _, e = track_synthetic(sc, op, list(render_frames(sc, op, seed=seed)))
     assert e["contact_rms_px"] < TARGETS["contact_rms_px"] and e["contact_missing"] == 0
     assert abs(e["spreading_max_err_pct"]) < TARGETS["spreading_max_err_pct"]
     assert e["final_state_ok"]

@@ -627,6 +627,9 @@ GAP_MARGIN_NODES = 2
 #: next to a contact line (px beyond the wet zone's 2 px margin) the meniscus darkens the strip's
 #: side: a dry node there is not taken as lying inside the drop's silhouette
 MENISCUS_PX = 4.0
+#: inside the wet zone a lone edge is taken up to this share of the node's predicted move from the
+#: prediction, where that exceeds ``single_max`` (see update_strip)
+LONE_EDGE_PER_MOVE = 0.5
 
 
 def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
@@ -1611,7 +1614,8 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         Gaussian smoothing of the displacements along the chain, nodes.
     single_max : float
         Largest displacement (px) accepted from a node where only one edge
-        is seen.
+        is seen (inside the wet zone, at least ``LONE_EDGE_PER_MOVE`` times
+        the node's predicted move from ``previous``).
     wet : (s_left, s_right), optional
         Arc lengths (px) of the wet zone: there the upper edge is the drop's
         side and is not used (the drop masks it; its refraction spot could
@@ -1729,6 +1733,19 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         # wet zone left behind by its prediction, only its outer edge to see): the edge then found next
         # to it is the strip's
         far_edge = ~(np.abs(single) <= single_max)
+        if wet is not None and previous is not None and previous.shape == state.nodes.shape and \
+                state.hidden_nodes == 0:
+            # inside the wet zone the lone edge is the strip's lower face (its upper face is under the
+            # liquid), and the prediction is uncertain by a share of its own move: there the edge may
+            # lie up to LONE_EDGE_PER_MOVE of the predicted move away (a fast fold at 6667 frames/s:
+            # the wet strip at its lift-off under the drop predicted 2-2.4 px off, its edge refused
+            # and the stretch left to the interpolation, which kinked it 3.3 px).  Not while a dry end
+            # lies hidden in the silhouette (carried): on the demo's closing fold r16_faster the
+            # wrapped strip's lower face then drew the chain along itself, its contact lines 0.58 ->
+            # 1.6 px RMS
+            inner = (s_nodes > wet[0] + 2.0) & (s_nodes < wet[1] - 2.0)
+            moved = np.hypot(*(state.nodes - previous).T)
+            far_edge &= ~(inner & (np.abs(single) <= np.maximum(single_max, LONE_EDGE_PER_MOVE * moved)))
         if wet is not None:
             # (only the wet nodes whose lone edge lies beyond single_max are looked at)
             cand = np.flatnonzero(far_edge & (np.abs(single) <= search) & (s_nodes > wet[0] + 2.0)
