@@ -1668,6 +1668,15 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
     touching = None
     touch_end = (False, False)
     s_nodes = even_spacing(state.length, m)   # the nodes' arc lengths (the spacing is kept)
+    # (the same in every round) the wet zone's inside, off its 2 px margins; each node's predicted move
+    wet_inner = None if wet is None else (s_nodes > wet[0] + 2.0) & (s_nodes < wet[1] - 2.0)
+    pred_move = np.hypot(*(state.nodes - previous).T) \
+        if previous is not None and previous.shape == state.nodes.shape else None
+    # a strip whose level is under 1 / NOISY_END noise sigmas (front light, or noise 4 %): any end
+    # standing clear, lifted too, is found on three lines (a single line's crossing moved the front-lit
+    # defocused arms' tips by +-0.5 px frame to frame, and the chain slid along itself by that:
+    # 0.57-0.63 px worst frame)
+    noisy = noise is not None and noise > NOISY_END * state.level
     for _ in range(iterations):
         _, q = tangents_normals(nodes)
         top, bot, peak, o_t, o_b = edges_along_normals(feature, nodes, q, half, state.level, search, floor=floor,
@@ -1733,8 +1742,7 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         # wet zone left behind by its prediction, only its outer edge to see): the edge then found next
         # to it is the strip's
         far_edge = ~(np.abs(single) <= single_max)
-        if wet is not None and previous is not None and previous.shape == state.nodes.shape and \
-                state.hidden_nodes == 0:
+        if wet is not None and pred_move is not None and state.hidden_nodes == 0:
             # inside the wet zone the lone edge is the strip's lower face (its upper face is under the
             # liquid), and the prediction is uncertain by a share of its own move: there the edge may
             # lie up to LONE_EDGE_PER_MOVE of the predicted move away (a fast fold at 6667 frames/s:
@@ -1743,13 +1751,10 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             # lies hidden in the silhouette (carried): on the demo's closing fold r16_faster the
             # wrapped strip's lower face then drew the chain along itself, its contact lines 0.58 ->
             # 1.6 px RMS
-            inner = (s_nodes > wet[0] + 2.0) & (s_nodes < wet[1] - 2.0)
-            moved = np.hypot(*(state.nodes - previous).T)
-            far_edge &= ~(inner & (np.abs(single) <= np.maximum(single_max, LONE_EDGE_PER_MOVE * moved)))
+            far_edge &= ~(wet_inner & (np.abs(single) <= np.maximum(single_max, LONE_EDGE_PER_MOVE * pred_move)))
         if wet is not None:
             # (only the wet nodes whose lone edge lies beyond single_max are looked at)
-            cand = np.flatnonzero(far_edge & (np.abs(single) <= search) & (s_nodes > wet[0] + 2.0)
-                                  & (s_nodes < wet[1] - 2.0))
+            cand = np.flatnonzero(far_edge & (np.abs(single) <= search) & wet_inner)
             if cand.size:
                 off = np.array([[-1.0], [0.0], [1.0]])
                 f0 = sample(feature, nodes[cand, 0] + off * q[cand, 0], nodes[cand, 1] + off * q[cand, 1],
@@ -1964,16 +1969,12 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             # an end that moved by the whole search range is chased further.  An end resting on the
             # support: its profile averaged across the strip (see END_ACROSS)
             across = (0.0, 0.0)
-            if floor is not None:
+            if noisy:
+                across = (END_ACROSS * thickness, END_ACROSS * thickness)
+            elif floor is not None:
                 lift = floor[0] * nodes[:, 0] + floor[1] - nodes[:, 1]
                 across = tuple(END_ACROSS * thickness if np.all(np.abs(lift[sl]) < FLOOR_SNAP_PX + 0.5) else 0.0
                                for sl in (slice(0, tip + 1), slice(m - tip - 1, m)))
-            if noise is not None and noise > NOISY_END * state.level:
-                # a strip whose level is under 1 / NOISY_END noise sigmas (front light, or noise 4 %):
-                # any end standing clear, lifted too, is found on the three lines (a single line's
-                # crossing moved the front-lit defocused arms' tips by +-0.5 px frame to frame, and the
-                # chain slid along itself by that: 0.57-0.63 px worst frame)
-                across = (END_ACROSS * thickness, END_ACROSS * thickness)
             el, er, clear_l, clear_r = find_ends(feature, nodes, state.level, search, end_levels=end_levels,
                                                  clear=True, across=across, spread_across=end_widths)
             el, er = clamp(float(el), -search, search), clamp(float(er), -search, search)
@@ -2530,7 +2531,7 @@ def _tips_on_axis(nodes: np.ndarray, paired: np.ndarray, tip: int, span: int,
     use_capped = capped is not None
     cap = np.ascontiguousarray(capped if use_capped else paired, dtype=np.bool_)
     return _tips_on_axis_kernel(nodes, np.ascontiguousarray(paired, dtype=np.bool_), int(tip), int(span),
-                                cap, use_capped, int(span if min_span is None else min(span, min_span)))
+                                cap, use_capped, int(span if min_span is None else max(2, min(span, min_span))))
 
 
 @njit(cache=True)
@@ -2549,9 +2550,8 @@ def _tips_on_axis_kernel(nodes, paired, tip, span, capped, use_capped, min_span)
         if run < min_span:
             continue
         s0 = tip if side == 0 else m - tip - run
-        span_s = run
         if use_capped:
-            n0, n1 = (0, tip + span_s) if side == 0 else (m - tip - span_s, m)
+            n0, n1 = (0, tip + run) if side == 0 else (m - tip - run, m)
             any_c = False
             for i in range(n0, n1):
                 if capped[i]:
@@ -2559,12 +2559,12 @@ def _tips_on_axis_kernel(nodes, paired, tip, span, capped, use_capped, min_span)
                     break
             if not any_c:
                 continue   # the prediction moved this end as it was: not bent
-        cx, cy, ux, uy = _principal_axis(nodes[s0:s0 + span_s])
+        cx, cy, ux, uy = _principal_axis(nodes[s0:s0 + run])
         gap = 0.0   # the node spacing there
-        for i in range(s0 + 1, s0 + span_s):
+        for i in range(s0 + 1, s0 + run):
             gap += np.hypot(nodes[i, 0] - nodes[i - 1, 0], nodes[i, 1] - nodes[i - 1, 1])
-        gap /= span_s - 1
-        inner, outer = (s0, s0 + span_s - 1) if side == 0 else (s0 + span_s - 1, s0)
+        gap /= run - 1
+        inner, outer = (s0, s0 + run - 1) if side == 0 else (s0 + run - 1, s0)
         if (nodes[inner, 0] - nodes[outer, 0]) * ux + (nodes[inner, 1] - nodes[outer, 1]) * uy < 0:
             ux, uy = -ux, -uy   # pointing out of the chain at this end
         proj = (nodes[inner, 0] - cx) * ux + (nodes[inner, 1] - cy) * uy

@@ -1275,8 +1275,7 @@ def _follow_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | Non
         acc = run(0.5, accel)
         off_acc = _off_strip(F, acc)
         if acc.hidden_nodes <= max(1, new.hidden_nodes) and (
-                off_acc < off_new or (off_acc == off_new and acc.observed >= new.observed - 0.01
-                                      and _length_error(acc, ref) + LENGTH_GAIN < _length_error(new, ref))):
+                off_acc < off_new or (off_acc == off_new and _nearer_length(acc, new, ref))):
             new, off_new = acc, off_acc
     if new.hidden_nodes > 1 or np.max(np.hypot(*(state.nodes - prev_nodes).T)) <= 0.5 * s.search_px:
         return new
@@ -1293,7 +1292,7 @@ def _follow_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | Non
         return alt   # the small step lost an end (its length held), the larger one kept it, seeing as much
     if len_ok and alt.observed > new.observed + 0.01:
         return alt
-    if alt.observed >= new.observed - 0.01 and _length_error(alt, ref) + LENGTH_GAIN < _length_error(new, ref):
+    if _nearer_length(alt, new, ref):
         return alt   # as much seen, the length nearer the rest length (a short dry arm turning fast)
     return new
 
@@ -1302,6 +1301,12 @@ def _follow_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | Non
 #: prediction with the motion's last change or with the larger step (see _follow_strip) is kept where
 #: its length is nearer the rest length by more than this (relative)
 LENGTH_GAIN = 0.002
+
+
+def _nearer_length(a: StripState, b: StripState, ref: float) -> bool:
+    """Whether result ``a`` sees as much of the strip as ``b`` (within 0.01) with its length nearer the
+    rest length ``ref`` by more than ``LENGTH_GAIN``."""
+    return a.observed >= b.observed - 0.01 and _length_error(a, ref) + LENGTH_GAIN < _length_error(b, ref)
 
 
 def _length_error(st: StripState, ref: float) -> float:
