@@ -630,6 +630,10 @@ MENISCUS_PX = 4.0
 #: inside the wet zone a lone edge is taken up to this share of the node's predicted move from the
 #: prediction, where that exceeds ``single_max`` (see update_strip)
 LONE_EDGE_PER_MOVE = 0.5
+#: where the drop is a dim body inside a bright rim (a clear drop front-lit), a side of a dry node
+#: brighter than this fraction of the strip's level is the rim or a highlight, not the silhouette
+#: hiding the strip (see update_strip, ``dim_body``)
+DIM_BODY_BRIGHT = 1.3
 
 
 def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
@@ -1598,7 +1602,8 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
                  wet: tuple[float, float] | None = None,
                  floor: tuple[float, float] | None = None, noise: float | None = None,
                  previous: np.ndarray | None = None, capped: np.ndarray | None = None,
-                 drop_hides: bool = False, spreading: tuple[float, float] = (0.0, 0.0)) -> StripState:
+                 drop_hides: bool = False, spreading: tuple[float, float] = (0.0, 0.0),
+                 dim_body: bool = False) -> StripState:
     """Track the centreline into a new frame, starting from ``state``.
 
     Parameters
@@ -1641,6 +1646,12 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         the liquid may have spread that far beyond ``wet`` this frame, and dry
         nodes dark on both sides there are not taken for a dry end hidden in
         the drop's silhouette.
+    dim_body : bool
+        The drop is a dim body inside a bright rim (a clear drop front-lit
+        against a dark background, :func:`pipeline.track.drop.body_level`):
+        a dry node whose far side is brighter than ``DIM_BODY_BRIGHT`` times
+        the strip's level has the rim or the highlight there, not the
+        silhouette of a liquid cap, and its lone edge is the strip's own.
     drop_hides : bool
         The drop's body is about as dark as the strip (backlit): an arm in
         front of its silhouette cannot be seen, and a few nodes with an edge
@@ -1792,6 +1803,11 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
             # sides): that end is carried by continuity (carry_hidden_ends)
             o_far = np.where(use_top, o_b, o_t)
             in_cap = ~both & off_floor & (o_far > 0.7 * state.level) & ~touching & ~over_gap
+            if dim_body:
+                # a clear drop's body is dimmer than the strip: a side brighter than the strip is its rim
+                # or highlight beside the arm, not a cap (the clear drop's closing arms, their lone edges
+                # next to the highlight dropped, drifted 0.4 -> 2 px over four frames with the prediction)
+                in_cap &= o_far < DIM_BODY_BRIGHT * state.level
             for side in (0, 1):
                 if side == 0:
                     dry = s_nodes < wet[0] - 2.0 - MENISCUS_PX

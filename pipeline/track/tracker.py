@@ -761,6 +761,7 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
             new = _track_strip(F, state, prev_nodes if contact_started else None, s_strip, prev_contacts,
                                (a_line, b_line + 0.05), noise,
                                drop_hides=rim is not None and rim >= DROP_HIDES_STRIP * state.level,
+                               dim_body=liquid_body is not None,
                                spreading=spreading, prev2_nodes=prev2_nodes if contact_started else None)
             lost = new.observed < 0.3
             if lost:
@@ -1147,7 +1148,7 @@ def _rest_origin(strip_nodes: list, first: int, t_imp: float, rest: np.ndarray) 
 
 def _track_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None, s: TrackSettings,
                  wet, floor, noise, drop_hides: bool = False, spreading: tuple = (0.0, 0.0),
-                 prev2_nodes: np.ndarray | None = None) -> StripState:
+                 prev2_nodes: np.ndarray | None = None, dim_body: bool = False) -> StripState:
     """The strip in a new frame (:func:`_follow_strip`), a lost dry end searched for afresh.
 
     After impact, a dry end with ``LOST_END_NODES`` or more interior nodes
@@ -1164,7 +1165,8 @@ def _track_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None
     kept the lost closing arms of the 3 px strip, 2.1 px worst frame, where
     the turn found them).
     """
-    new = _follow_strip(F, state, prev_nodes, s, wet, floor, noise, drop_hides, spreading, prev2_nodes)
+    new = _follow_strip(F, state, prev_nodes, s, wet, floor, noise, drop_hides, spreading, prev2_nodes,
+                        dim_body=dim_body)
     if prev_nodes is None or wet is None:
         return new
     m = new.nodes.shape[0]
@@ -1188,7 +1190,8 @@ def _track_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None
         pred = StripState(turned, new.thickness, new.level, new.length, thickness_clean=new.thickness_clean,
                           rest_length=new.rest_length, hidden_nodes=state.hidden_nodes)
         alt = update_strip(F, pred, s.search_px, s.strip_iterations, s.smooth_nodes, wet=wet, floor=floor,
-                           noise=noise, previous=turned, drop_hides=drop_hides, spreading=spreading)
+                           noise=noise, previous=turned, drop_hides=drop_hides, spreading=spreading,
+                           dim_body=dim_body)
         if lost(alt, side) <= 0.5 * n_lost and alt.measured_fraction >= new.measured_fraction - 0.05:
             new = alt
     return new
@@ -1196,7 +1199,7 @@ def _track_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None
 
 def _follow_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | None, s: TrackSettings,
                   wet, floor, noise, drop_hides: bool = False, spreading: tuple = (0.0, 0.0),
-                  prev2_nodes: np.ndarray | None = None) -> StripState:
+                  prev2_nodes: np.ndarray | None = None, dim_body: bool = False) -> StripState:
     """The strip in a new frame, predicted with its last motion (after impact).
 
     The prediction moves every node by its last motion, damped (x 0.8) and
@@ -1259,7 +1262,7 @@ def _follow_strip(F: np.ndarray, state: StripState, prev_nodes: np.ndarray | Non
                               hidden_nodes=state.hidden_nodes, measured=state.measured)
         return update_strip(F, pred, s.search_px, s.strip_iterations if prev_nodes is not None else 1,
                             s.smooth_nodes, wet=wet, floor=floor, noise=noise, previous=state.nodes,
-                            capped=capped, drop_hides=drop_hides, spreading=spreading)
+                            capped=capped, drop_hides=drop_hides, spreading=spreading, dim_body=dim_body)
 
     new = run(0.5)
     if prev_nodes is None:
