@@ -222,6 +222,26 @@ def test_contact_lines_of_a_wrap_at_half_the_frame_rate(seed):
     assert e["final_state_ok"]
 
 
+@pytest.mark.parametrize("seed", [5, 7])
+def test_no_contact_line_motion_from_lines_carried_onto_a_cut_chain(seed):
+    """The wrap at 5000 frames/s over the grid's 44 frames (the fold closes completely): after a cut
+    of a doubled-back stretch the last contact lines are carried onto the new chain by projection,
+    which the arms' own fast motion puts 8 px off; the motion taken from the carried lines to the
+    next frame's (5 px a frame) carried the prediction onto the free-surface circle's crossings 8 px
+    up the arms, which then agreed with it frame after frame (contact lines 6.3 px RMS to the end,
+    spreading_max +7 %).  No motion is now taken from carried lines: the contact targets are met
+    (the centreline's are not at this frame rate, docs/track.md)."""
+    from pipeline.synth import render_frames
+    from pipeline.bench.track import track_synthetic
+    sc0, op = grid_point("backlit", "fold-encapsulated", seed)
+    sc = sc0.replace(fps=5000.0)
+    assert (sc.n_frames, sc.impact_frame) == (44, 8.37)
+    _, e = track_synthetic(sc, op, list(render_frames(sc, op, seed=seed)))
+    assert e["contact_rms_px"] < TARGETS["contact_rms_px"] and e["contact_missing"] == 0
+    assert abs(e["spreading_max_err_pct"]) < TARGETS["spreading_max_err_pct"]
+    assert e["final_state_ok"]
+
+
 @pytest.mark.parametrize("preset,seed", [("fold-open", 7), ("fold-encapsulated", 5), ("fold-closing", 5)])
 def test_frontlit_defocused_ends_found_on_three_lines(preset, seed):
     """Front light with a 1.2 px defocus: the strip's level is under 20 noise sigmas, and a lifted

@@ -901,7 +901,11 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
                 cr.s_left, cr.s_right = fused
             cont[i] = cr
             s_mid = 0.5 * (cr.s_left + cr.s_right)
-            prev2_contacts, prev_contacts = prev_contacts, (cr.s_left, cr.s_right)
+            # after a cut the last lines were carried onto the new chain by projection, which is off by
+            # the arm's own motion along it (a fast fold: 8 px at 5000 frames/s): no motion is taken from
+            # them (their spurious 5 px a frame carried the next prediction onto the wrong crossings)
+            prev2_contacts = None if reprojected else prev_contacts
+            prev_contacts = (cr.s_left, cr.s_right)
             contact_frame = i
             if cr.seed is not None:
                 seed = cr.seed
