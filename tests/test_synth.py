@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pandas as pd
 import pytest
 from scipy.ndimage import map_coordinates
 from scipy.optimize import brentq
@@ -548,6 +549,39 @@ def test_textured_backlight_is_static_and_of_the_given_strength():
     assert np.allclose(a[bg], b[bg])                                 # static
     # smoothed: neighbouring pixels correlate (a 6 px Gaussian: about 0.99 one px apart)
     assert np.corrcoef(rel[:, :-1].ravel(), rel[:, 1:].ravel())[0, 1] > 0.95
+
+
+def test_satellite_trails_the_drop_and_merges_into_the_liquid():
+    """Scenario.satellite_radius: a disc of that radius, satellite_gap R above the drop's centre, in
+    the falling frames and after impact until its bottom reaches the liquid's top (the quarter
+    frame found by satellite_merge_s), gone from then on; the truth unchanged; impossible sizes
+    refused."""
+    base = Scenario(impact_frame=10.0, n_frames=60, height_px=400)
+    sc = base.replace(satellite_radius=0.4, satellite_gap=2.2)
+    r_px = 0.4 * sc.drop_radius_mm / sc.mm_per_px
+    with_sat, plain = Renderer(sc, CLEAN), Renderer(base, CLEAN)
+    for k in (0, 5):
+        x, z = sc.drop_center_mm(k / sc.fps)
+        cx, cy = _to_px(sc, np.array([x, z + 2.2 * sc.drop_radius_mm]))
+        a, b = with_sat.ideal(k), plain.ideal(k)
+        inside = (int(round(cy)), int(round(cx + 0.8 * r_px)))
+        assert a[inside] < 0.3 < b[inside]                             # the satellite's dark body
+        outside = (int(round(cy - 1.4 * r_px)), int(round(cx)))
+        assert a[outside] == pytest.approx(b[outside])                # background beyond it
+    t_m = sc.satellite_merge_s
+    assert sc.impact_time_s < t_m < (sc.n_frames - 1) / sc.fps
+    k_m = int(np.ceil(t_m * sc.fps))
+    cap = sc.liquid(t_m, 0.01)
+    x, z = sc.drop_center_mm(t_m)
+    gap = np.max(cap.arc(max_step=0.01)[:, 1]) - (z + (2.2 - 0.4) * sc.drop_radius_mm)
+    # touching by then, and not yet a quarter frame before (the two close at under U = 1 mm/ms)
+    assert 0.0 <= gap <= 0.25 / sc.fps * 1e3 * sc.impact_velocity_m_s
+    assert sc.satellite_mm(t_m - 0.5 / sc.fps) is not None and sc.satellite_mm(t_m) is None
+    assert np.array_equal(with_sat.ideal(k_m + 3), plain.ideal(k_m + 3))   # merged: nothing left of it
+    pd.testing.assert_frame_equal(truth_frames(sc), truth_frames(base))
+    for bad in (dict(satellite_radius=1.0), dict(satellite_radius=-0.1), dict(satellite_radius=0.5, satellite_gap=1.4)):
+        with pytest.raises(ParameterError, match="satellite"):
+            base.replace(**bad)
 
 
 def test_clear_drop_bright_rim_look():

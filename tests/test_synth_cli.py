@@ -119,6 +119,31 @@ def test_synth_texture_option_reaches_the_frames(tmp_path):
     assert main(["synth", "--out", str(tmp_path / "bad") + "/", "--texture", "0.9"]) == 2
 
 
+def test_synth_satellite_option_reaches_the_frames(tmp_path):
+    """--satellite: a dark disc of that radius trails the drop by --satellite-gap radii in the first
+    frame (backlit, noise 0) where the plain recording shows the background; an impossible gap is
+    refused."""
+    frames = {}
+    for sat in ("0", "0.4"):
+        out = tmp_path / f"s{sat}"
+        rc = main(["synth", "--out", str(out) + "/", "--frames", "14", "--noise", "0", "--height", "400",
+                   "--satellite", sat, "--satellite-gap", "2.2"])
+        assert rc == 0
+        with open_recording(out) as rec:
+            frames[sat] = rec.get_frame(0).astype(float)
+    from pipeline.synth import Scenario
+    sc = Scenario(n_frames=14, height_px=400)
+    col0, row0 = sc.origin_px
+    x, z = sc.drop_center_mm(0.0)
+    cx, cy = col0 + x / sc.mm_per_px, row0 - (z + 2.2 * sc.drop_radius_mm) / sc.mm_per_px
+    r = 0.4 * sc.drop_radius_mm / sc.mm_per_px
+    ring = (int(round(cy)), int(round(cx + 0.85 * r)))       # inside the satellite, off its spot
+    assert frames["0.4"][ring] < 0.5 * frames["0"][ring]
+    above = (int(round(cy - 1.5 * r)), int(round(cx)))       # above it: background in both
+    assert abs(frames["0.4"][above] - frames["0"][above]) < 3
+    assert main(["synth", "--out", str(tmp_path / "bad") + "/", "--satellite", "0.4", "--satellite-gap", "1.2"]) == 2
+
+
 def test_synth_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys):
     out = tmp_path / "bad.avi"
     rc = main(["synth", "--out", str(out), "--radius-mm", "-1"])

@@ -376,6 +376,32 @@ def test_overlay_bands_only_for_a_drawn_bar(real_data):
             assert overlay_bands(rec.get_frame(0), (1 << rec.bit_depth) - 1) == (0, 0), name
 
 
+def test_rays_see_only_what_touches_the_strip():
+    """A liquid disc on a strip band with a bright spot inside it and a smaller disc 12 px above it
+    (a satellite droplet): attached_only lowers the satellite below the level and leaves the liquid,
+    its spot and the background as they are; the rays from inside the liquid then find its circle
+    on every ray that leaves it upwards (with the satellite, those rays took its far edge)."""
+    from scipy.ndimage import gaussian_filter
+
+    from pipeline.track.contact import attached_only, outline_rays, strip_band
+    yy, xx = np.mgrid[0:240, 0:300].astype(float)
+    liquid = np.hypot(xx - 150, yy - 140) < 40
+    spot = np.hypot(xx - 150, yy - 140) < 10
+    sat = np.hypot(xx - 150, yy - 72) < 16
+    F = gaussian_filter((liquid & ~spot | sat).astype(float), 1.0).astype(np.float32)
+    nodes = np.column_stack([np.linspace(60, 240, 91), np.full(91, 182.0)])
+    band = strip_band(F.shape, nodes, np.ones(91, bool), 2.0, window=(150.0, 140.0, 110.0))
+    out = attached_only(F, band, 0.5)
+    assert out[72, 150] < 0.5 <= F[72, 150]                         # the satellite lowered
+    assert np.array_equal(out[100:, :], F[100:, :])                # the liquid, its spot, the band kept
+    assert attached_only(out, band, 0.5) is out                     # nothing apart any more
+    up = lambda p: p[p[:, 1] < 130]
+    r_with = np.hypot(*(up(outline_rays(F, (150.0, 140.0), 40.0, 0.5, band, reach=110.0)) - [150, 140]).T)
+    r_clean = np.hypot(*(up(outline_rays(out, (150.0, 140.0), 40.0, 0.5, band, reach=110.0)) - [150, 140]).T)
+    assert np.max(np.abs(r_clean - 40.0)) < 0.6                     # (a disc drawn on whole pixels)
+    assert np.max(r_with) > 60.0                                    # the satellite's far side
+
+
 def test_strip_band_window_is_the_full_band_there_and_rays_agree():
     """The strip band drawn only around the rays' seed (strip_band's window, a Band) holds the full
     frame's band pixel for pixel inside its square, and the rays find the same points with either; a

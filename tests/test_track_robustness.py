@@ -187,6 +187,22 @@ def test_clear_drop_closing_arms_beside_its_highlight(seed):
     _assert_every_target(e)
 
 
+@pytest.mark.parametrize("seed", [3, 5])
+def test_wrap_with_a_satellite_droplet_above_the_drop(seed):
+    """A satellite droplet (0.6 R) trailing the drop 2.5 R above its centre, merging into the liquid
+    at frame 21 while the strip wraps it: the free-surface rays ran on past the liquid's top into
+    the satellite and took its outline for the free surface (no circle in two frames, contact lines
+    from the dark run's ends beyond the strip's end, then held 7-17 px off: 3.8 and 4.4 px RMS).
+    The rays now see only what touches the strip; every target is met."""
+    from pipeline.synth import render_frames
+    from pipeline.bench.track import track_synthetic
+    sc0, op = grid_point("backlit", "fold-encapsulated", seed)
+    sc = sc0.replace(height_px=288, satellite_radius=0.6, satellite_gap=2.5)
+    assert sc.impact_time_s < sc.satellite_merge_s < (sc.n_frames - 1) / sc.fps
+    _, e = track_synthetic(sc, op, list(render_frames(sc, op, seed=seed)))
+    _assert_every_target(e)
+
+
 @pytest.mark.parametrize("seed", [3, 11])
 def test_wrap_with_a_short_dry_arm(seed):
     """The liquid spreading further one way: the wrap's dry arms 62 and 18 px.  The short arm turns

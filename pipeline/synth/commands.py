@@ -15,6 +15,7 @@ _SCENARIO_OPTS = {
     "spreading_mm": "spreading_max_mm", "impact_frame": "impact_frame",
     "impact_position_mm": "impact_position_mm", "asymmetry": "contact_asymmetry",
     "fold_angle_deg": "fold_angle_deg", "gravity": "gravity_m_s2",
+    "satellite": "satellite_radius", "satellite_gap": "satellite_gap",
 }
 #: command-line option -> Optics field
 _OPTICS_OPTS = {
@@ -72,6 +73,10 @@ def register(sub) -> None:
     g.add_argument("--impact-position-mm", type=float, help="arc length of the impact point")
     g.add_argument("--asymmetry", type=float, help="contact-line asymmetry in (-1, 1)")
     g.add_argument("--fold-angle-deg", type=float, help="final arm angle of a fold preset")
+    g.add_argument("--satellite", type=float,
+                   help="radius of a satellite droplet trailing the drop, fraction of R in [0, 1) (0: none)")
+    g.add_argument("--satellite-gap", type=float,
+                   help="centre distance of the satellite above the drop's centre, in R (default 2.5)")
     g.add_argument("--gravity", type=float, help="g, m/s^2")
     g.add_argument("--no-scale", action="store_true", help="leave mm_per_px out of the metadata sidecar")
     g.add_argument("--no-thickness", action="store_true",

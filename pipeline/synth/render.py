@@ -154,6 +154,15 @@ class Renderer:
             drop = self._liquid_shape(t, cap)
         return drop, strip
 
+    def satellite(self, t: float) -> _Shape | None:
+        """The satellite droplet at time t (a disc, px), or None (see Scenario.satellite_radius)."""
+        sat = self.sc.satellite_mm(t)
+        if sat is None:
+            return None
+        c = self.to_px(np.array(sat[:2]))
+        r = sat[2] * self.k
+        return _Shape(disc=(c[0], c[1], r), center=c, r_eq=r)
+
     def _liquid_shape(self, t: float, cap: Cap) -> _Shape:
         sc = self.sc
         s1, s2 = sc.contacts_mm(t)
@@ -221,11 +230,14 @@ class Renderer:
         e = op.exposure / sc.fps
         times = self._exposure_times(t, e)
         snaps = [self.shapes(ti) for ti in times]
+        sats = [self.satellite(ti) for ti in times]
         reflective = op.support == "reflective"
         ys = self.y_support
         if reflective:
             snaps = [(d, s, d.mirrored(ys), s.mirrored(ys)) for d, s in snaps]
         pts = [shape.points() for snap in snaps for shape in snap]
+        pts += [p for sat in sats if sat is not None
+                for p in ([sat.points()] + ([sat.mirrored(ys).points()] if reflective else []))]
         win = bbox(np.vstack(pts), self.shape, margin=3.0)
         out = self.static.copy()
         if win is None:
@@ -238,11 +250,14 @@ class Renderer:
         # painted as two layers, each shape on its side, then mixed by c_sup
         above_f = 1.0 - c_sup
         has_sup = op.support != "none"
-        for snap in snaps:
+        for snap, sat in zip(snaps, sats):
             drop, strip = snap[0], snap[1]
             A = np.full(wshape, op.background_level)
             self._paint(A, drop.patch(wshape, offset), lambda w, drop=drop: self._drop_level(drop, w, offset),
                         above_f if has_sup else None)
+            if sat is not None:
+                self._paint(A, sat.patch(wshape, offset), lambda w, sat=sat: self._drop_level(sat, w, offset),
+                            above_f if has_sup else None)
             self._paint(A, strip.patch(wshape, offset), op.strip_level, above_f if has_sup else None)
             if not has_sup:
                 acc += A
@@ -251,6 +266,10 @@ class Renderer:
             if reflective:
                 ratio = op.reflectivity
                 dm, sm = snap[2], snap[3]
+                if sat is not None:
+                    satm = sat.mirrored(ys)
+                    self._paint(band, satm.patch(wshape, offset),
+                                lambda w, satm=satm: self._drop_level(satm, w, offset, ratio, mirrored=True), c_sup)
                 self._paint(band, dm.patch(wshape, offset),
                             lambda w, dm=dm: self._drop_level(dm, w, offset, ratio, mirrored=True), c_sup)
                 self._paint(band, sm.patch(wshape, offset), ratio * op.strip_level, c_sup)

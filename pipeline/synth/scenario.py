@@ -216,6 +216,17 @@ class Scenario:
         shared rule), otherwise leave None: derived from the truth.
     n_truth_nodes : int
         Evenly spaced nodes of the truth centreline.
+    satellite_radius : float
+        Radius of a satellite droplet trailing the drop (pinched off with it
+        from the needle), a fraction of R in [0, 1); 0: none.  It keeps the
+        drop's flight law ``satellite_gap`` R above the drop's centre, after
+        impact too, until its bottom meets the liquid's top, where it merges
+        (the liquid's area is not changed).  It is painted as the drop is
+        (its own spot and rim) and is not in the truth: the tracker is to
+        measure the drop, not the satellite.
+    satellite_gap : float
+        Centre distance of the satellite above the drop's centre, in R
+        (more than 1 + ``satellite_radius``: the two apart).
     history : CenterlineHistory or None
         The prescribed strip history when fold == "given".
     """
@@ -253,6 +264,8 @@ class Scenario:
     final_state: str | None = None
     n_truth_nodes: int = 201
     history: CenterlineHistory | None = field(default=None, repr=False)
+    satellite_radius: float = 0.0
+    satellite_gap: float = 2.5
 
     # ------------------------------------------------------------------ build
     def __post_init__(self) -> None:
@@ -272,6 +285,14 @@ class Scenario:
         if not (-1.0 < self.contact_asymmetry < 1.0):
             raise ParameterError(f"contact_asymmetry must be in (-1, 1), got {self.contact_asymmetry!r}",
                                  source=src)
+        if not (isinstance(self.satellite_radius, (int, float)) and 0.0 <= self.satellite_radius < 1.0):
+            raise ParameterError(f"satellite_radius must be in [0, 1) (fraction of the drop's radius), got "
+                                 f"{self.satellite_radius!r}", source=src)
+        if not (isinstance(self.satellite_gap, (int, float)) and math.isfinite(self.satellite_gap)
+                and self.satellite_gap > 1.0 + self.satellite_radius):
+            raise ParameterError(f"satellite_gap must exceed 1 + satellite_radius = {1.0 + self.satellite_radius:g} "
+                                 f"(drop radii between the centres: the satellite apart from the drop), got "
+                                 f"{self.satellite_gap!r}", source=src)
         if not (0.0 <= self.impact_frame < self.n_frames - 1):
             raise ParameterError(f"impact_frame {self.impact_frame!r} must lie in [0, n_frames - 1)", source=src)
         if self.fold == "encapsulated":
@@ -697,6 +718,33 @@ class Scenario:
         dt = t - ti  # < 0 before impact
         z = zc - self.impact_velocity_m_s * 1e3 * dt - 0.5 * self.gravity_m_s2 * 1e3 * dt * dt
         return np.array([foot[0], z])
+
+    @cached_property
+    def satellite_merge_s(self) -> float:
+        """Time the satellite droplet merges into the liquid (its bottom at the liquid's top), s;
+        inf without a satellite or where it has not merged by the last frame.  Sampled every quarter
+        frame from impact: it is gone from then on."""
+        if self.satellite_radius <= 0:
+            return math.inf
+        r = self.satellite_radius * self.drop_radius_mm
+        ds = 0.5 * self.mm_per_px
+        t, t_end = self.impact_time_s, (self.n_frames - 1) / self.fps
+        while t <= t_end:
+            cap = self.liquid(t, ds)
+            if cap is not None:
+                z = self.drop_center_mm(t)[1] + self.satellite_gap * self.drop_radius_mm
+                if z - r <= float(np.max(cap.arc(max_step=ds)[:, 1])):
+                    return t
+            t += 0.25 / self.fps
+        return math.inf
+
+    def satellite_mm(self, t: float) -> tuple[float, float, float] | None:
+        """The satellite droplet (x, z, r) at time t, mm; None without one, or once merged."""
+        if self.satellite_radius <= 0 or t >= self.satellite_merge_s:
+            return None
+        c = self.drop_center_mm(t)
+        r = self.satellite_radius * self.drop_radius_mm
+        return float(c[0]), float(c[1] + self.satellite_gap * self.drop_radius_mm), r
 
     def surface_mm(self, t: float, s: np.ndarray) -> np.ndarray:
         """The strip's upper (wetted) surface, the centreline offset by +h/2 along q, (n, 2) mm."""

@@ -256,6 +256,53 @@ def strip_band(shape: tuple[int, int], nodes: np.ndarray, include: np.ndarray, h
     return band if window is None else Band(band, x0, y0)
 
 
+#: what stands above the liquid's level within this many px of the part attached to the strip is kept
+#: (the blur of the outline; see attached_only)
+ATTACH_MARGIN_PX = 2
+
+
+def attached_only(feature: np.ndarray, band: np.ndarray | Band, level: float) -> np.ndarray:
+    """``feature`` with what stands above ``level`` in the band's window, apart from the strip and
+    what touches it, lowered just below ``level``.
+
+    The liquid of the drop touches the strip; a satellite droplet still
+    falling above it (pinched off with the drop from the needle), a dust
+    speck or another drop does not.  Scanned from outside inwards, a ray
+    from inside the liquid that runs on past the free surface into such a
+    blob takes the blob's outline for the free surface (a satellite of 0.6
+    R, 2.5 R above the drop's centre: no circle in two frames, contact lines
+    from the dark run's ends beyond the strip's end, then held 7-17 px off
+    for four frames, 3.8 px RMS over the wrapping fold).  The regions above
+    ``level`` (8-connected) are labelled in the window; those not touching
+    the band, farther than ``ATTACH_MARGIN_PX`` from the ones that do, are
+    lowered (a copy; ``feature`` itself is returned where nothing is
+    detached).  A hole below ``level`` inside the liquid (the refraction
+    spot) is not a region and stays as it is.
+    """
+    mask, x0, y0 = (band.mask, band.x0, band.y0) if isinstance(band, Band) else (band, 0, 0)
+    hh, ww = mask.shape
+    win = feature[y0:y0 + hh, x0:x0 + ww]
+    binary = ((win >= level) | (mask > 0)).astype(np.uint8)
+    n, labels = cv2.connectedComponents(binary, connectivity=8)
+    if n <= 2:
+        return feature   # the background and one region: nothing apart
+    keep = np.zeros(n, bool)
+    keep[np.unique(labels[mask > 0])] = True
+    keep[0] = False
+    kept = keep[labels]
+    apart = (labels > 0) & ~kept
+    if not apart.any():
+        return feature
+    k = 2 * ATTACH_MARGIN_PX + 1
+    apart &= cv2.dilate(kept.astype(np.uint8), np.ones((k, k), np.uint8)) == 0
+    if not apart.any():
+        return feature
+    out = feature.copy()
+    sub = out[y0:y0 + hh, x0:x0 + ww]
+    sub[apart] = np.minimum(sub[apart], np.float32(0.99 * level))
+    return out
+
+
 def mouth_seed(feature: np.ndarray, nodes: np.ndarray, face: np.ndarray, s_all: np.ndarray,
                contacts: tuple[float, float], level: float) -> tuple[float, float] | None:
     """A point inside the liquid just beyond the mouth of the wet zone, or None.
@@ -572,8 +619,10 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
         reach = min(far + max(MIN_JUMP_PX, 0.25 * radius) + 2.0, float(np.hypot(h, w)))
     # the band is drawn only where the seed's rays run; other seeds (rarely) take the whole frame's
     band = strip_band((h, w), nodes, inc, half, window=(seed[0], seed[1], ray_reach(radius, reach)))
+    # the rays see the liquid and what touches the strip only (a satellite droplet above is apart)
+    rays_f = attached_only(feature, band, min(level, liquid))
     full = None
-    pts = outline_rays(feature, seed, radius, level, band, reach=reach, liquid=liquid, steepest=steepest)
+    pts = outline_rays(rays_f, seed, radius, level, band, reach=reach, liquid=liquid, steepest=steepest)
     if pts.shape[0] < 12 and prev is not None:
         # the seed sees no free surface: the drop pinched into a ball above a strip closing round
         # its lower part (from the body below, every ray meets the wet zone), and the strip's dry
@@ -586,7 +635,7 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
             full = strip_band((h, w), nodes, inc, half)
         trials = [(seed, past), (mouth, full), (mouth, past)]
         for sd, bd in [(sd, bd) for sd, bd in trials if sd is not None and bd is not None]:
-            pts_m = outline_rays(feature, sd, radius, level, bd, reach=reach, liquid=liquid, steepest=steepest)
+            pts_m = outline_rays(rays_f, sd, radius, level, bd, reach=reach, liquid=liquid, steepest=steepest)
             if pts_m.shape[0] > pts.shape[0]:
                 pts, seed = pts_m, sd
     circle = None
@@ -610,7 +659,8 @@ def measure_contacts(feature: np.ndarray, nodes: np.ndarray, half: float, rim_le
             # along its normals, out to the contact lines: the crossings become interpolations.
             if full is None:
                 full = strip_band((h, w), nodes, inc, half)
-            pts_c = outline_rays(feature, (cx, cy), cr, level, full, from_outside=True, liquid=liquid, steepest=steepest)
+            pts_c = outline_rays(rays_f, (cx, cy), cr, level, full, from_outside=True, liquid=liquid,
+                                 steepest=steepest)
             if pts_c.shape[0] >= 12:
                 c2 = fit_circle_robust(pts_c[:, 0], pts_c[:, 1], outlier_sigma)
                 if np.isfinite(c2[2]) and c2[2] < 20 * radius and np.hypot(seed[0] - c2[0], seed[1] - c2[1]) > c2[2]:
