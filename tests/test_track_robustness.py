@@ -172,14 +172,17 @@ def test_wrap_at_two_thirds_the_frame_rate():
     _assert_every_target(e)
 
 
-@pytest.mark.parametrize("seed", [5, 11])
+@pytest.mark.parametrize("seed", [3, 5, 7, 11])
 def test_clear_drop_closing_arms_beside_its_highlight(seed):
     """The clear drop's closing arms (front light, a bright rim round a dim body): in front of the
     body an arm passes its highlight and the rim, brighter than the strip; the side facing them
     was taken for a liquid cap hiding the strip, the arm's own lone edge there dropped and the
-    stretch left to the prediction, which drifted 0.4 -> 2 px over four frames (0.60 and 0.87 px
-    worst frame).  With the drop a dim body, a side brighter than the strip is the rim or the
-    highlight, and that edge is kept: every target is met."""
+    stretch left to the prediction, which drifted 0.4 -> 2 px over four frames (draws 5 and 11:
+    0.60 and 0.87 px worst frame); and where an arm passes the rim, the rim's own edges drew it
+    along the rim for a frame or two (draws 3 and 7: 1.10 and 0.72 px).  With the drop a dim body,
+    a side brighter than the strip is the rim or the highlight, and that edge is kept; a profile
+    peaking well above the strip's level (an opaque strip lit alike all along) is the rim, and its
+    edges are not taken: every target is met."""
     from pipeline.synth import render_frames
     from pipeline.bench.track import track_synthetic
     sc, op = grid_point("frontlit clear drop (bright rim)", "fold-closing", seed)

@@ -634,6 +634,9 @@ LONE_EDGE_PER_MOVE = 0.5
 #: brighter than this fraction of the strip's level is the rim or a highlight, not the silhouette
 #: hiding the strip (see update_strip, ``dim_body``)
 DIM_BODY_BRIGHT = 1.3
+#: ... and a profile across a node peaking above this fraction of the strip's level is the rim or the
+#: highlight: no edge of the strip's (see update_strip, ``dim_body``)
+DIM_BODY_PEAK = 1.2
 
 
 def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
@@ -1651,7 +1654,10 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
         against a dark background, :func:`pipeline.track.drop.body_level`):
         a dry node whose far side is brighter than ``DIM_BODY_BRIGHT`` times
         the strip's level has the rim or the highlight there, not the
-        silhouette of a liquid cap, and its lone edge is the strip's own.
+        silhouette of a liquid cap, and its lone edge is the strip's own;
+        a node whose profile peaks above ``DIM_BODY_PEAK`` times that level
+        lies on the rim or the highlight (the strip is opaque and lit alike
+        all along): its edges are not taken.
     drop_hides : bool
         The drop's body is about as dark as the strip (backlit): an arm in
         front of its silhouette cannot be seen, and a few nodes with an edge
@@ -1694,6 +1700,13 @@ def update_strip(feature: np.ndarray, state: StripState, search: float, iteratio
                                                        spread=True)
         if wet is not None:
             top = np.where((s_nodes > wet[0] - 2.0) & (s_nodes < wet[1] + 2.0), np.nan, top)
+        if dim_body:
+            # an opaque strip, lit alike all along, does not peak far above its level: such a profile
+            # is the drop's bright rim or its highlight (a closing arm drawn along the rim where it
+            # passes it, 0.9-5.6 px worst frame), and its edges are not the strip's
+            rim_like = peak > DIM_BODY_PEAK * state.level
+            top = np.where(rim_like, np.nan, top)
+            bot = np.where(rim_like, np.nan, bot)
         width = top - bot
         # a fast arm's contrast spread by its motion during the exposure: its edges lie wider apart
         # (their midpoint is still its centre); the thickness is measured only where not spread
