@@ -93,3 +93,65 @@ def test_a_strip_much_paler_than_its_support_is_a_clear_error():
     with pytest.raises(MeasurementError, match="paler than the support"):
         track_frames(frames, fps=sc.fps, strip_length_mm=sc.strip_length_mm, mm_per_px=sc.mm_per_px,
                      strip_thickness_mm=sc.strip_thickness_mm, full_scale=op.full_scale)
+
+
+def _curled_scene(lift_px: float):
+    """The grid's base scene, flat strip (L 6 mm, 4 px thick, 0.02 mm/px), its last quarter curled up
+    off the support as u^2 to ``lift_px`` at the tip, static; the drop landing on the flat middle."""
+    from pipeline.synth import Scenario
+    L, mpp, fps, nf, t_imp = 6.0, 0.02, 10000.0, 44, 8.37e-4
+    s = np.linspace(0.0, L, 201)
+    z = lift_px * mpp * np.clip((s - 0.75 * L) / (0.25 * L), 0.0, None) ** 2
+    dz = np.gradient(z, s)
+    x = np.concatenate([[0.0], np.cumsum(np.sqrt(1.0 - dz[1:] ** 2) * np.diff(s))])
+    times = np.arange(nf) / fps
+    xz = np.repeat(np.column_stack([x, z])[None], nf, axis=0)
+    tp = times - t_imp
+    spread = np.where(tp > 0, 1.8 * np.sqrt(np.sin(np.pi * np.clip(tp, 0, 1.5e-3) / 3e-3)), np.nan)
+    return Scenario.from_centerlines(times, s, xz, L / 2 - spread / 2, L / 2 + spread / 2, final_state="open",
+                                     drop_radius_mm=0.7, impact_velocity_m_s=1.0, fps=fps, impact_time_s=t_imp,
+                                     width_px=384, height_px=192, mm_per_px=mpp, strip_thickness_mm=0.08)
+
+
+def test_rest_ends_followed_where_the_strip_curls_up():
+    """extend_rest_ends: beyond a flat strip's ends nothing is added; a strip curled 3 px up over its
+    last quarter, whose straight rest line stops 20-30 px short of the tip, is followed to within
+    1.5 px of the tip, every node within 0.5 px of the strip's centreline."""
+    from pipeline.synth import Optics, truth_centerline
+    from pipeline.track.image import make_normalizer
+    from pipeline.track.strip import extend_rest_ends, measure_rest
+    op = Optics(noise=0.02)
+    for lift, seed in ((0.0, 3), (3.0, 3), (3.0, 5)):
+        sc = _curled_scene(lift)
+        f0 = next(iter(render_frames(sc, op, seed=seed))).astype(np.float32)
+        F0 = make_normalizer(f0, op.full_scale, feature_px=0.6 * min(f0.shape))(f0)
+        rest = measure_rest(F0, thickness_hint=4.0)
+        out, added = extend_rest_ends(F0, rest)
+        col0, row0 = sc.origin_px
+        tc = truth_centerline(sc)
+        t0 = tc[tc.frame == 0]
+        tx, ty = col0 + t0.x_mm.values / sc.mm_per_px, row0 - t0.z_mm.values / sc.mm_per_px
+        fine = np.column_stack([np.interp(np.linspace(0, 1, 4000), np.linspace(0, 1, tx.size), v) for v in (tx, ty)])
+        if lift == 0.0:
+            assert added == (0, 0) and out is rest
+            continue
+        assert added[0] == 0 and added[1] >= 15
+        assert np.hypot(rest.nodes[-1, 0] - tx[-1], rest.nodes[-1, 1] - ty[-1]) > 15.0   # the line stops short
+        assert np.hypot(out.nodes[-1, 0] - tx[-1], out.nodes[-1, 1] - ty[-1]) < 1.5
+        d = np.min(np.hypot(out.nodes[:, None, 0] - fine[None, :, 0], out.nodes[:, None, 1] - fine[None, :, 1]), axis=1)
+        assert d[-added[1]:].max() < 0.5
+
+
+@pytest.mark.parametrize("lift,seed", [(3.0, 3), (6.0, 3), (3.0, 7)])
+def test_strip_with_a_curled_end_meets_every_target(lift, seed):
+    """A strip whose right end curls up 3 or 6 px off the support: its rest had been the straight part
+    only (the support's step overruling the dark line), 20-45 px short of the tip, and the strip was
+    thrown 15-209 px off (contact lines 11-69 px RMS).  With the curled end followed at rest every
+    target is met, and the lifted end is warned about."""
+    from pipeline.synth import Optics
+    sc, op = _curled_scene(lift), Optics(noise=0.02)
+    res, e = track_synthetic(sc, op, list(render_frames(sc, op, seed=seed)))
+    for key, limit in TARGETS.items():
+        assert abs(e[key]) < limit, f"{key} = {e[key]:.3g} (target {limit})"
+    assert e["contact_missing"] == 0 and e["final_state_ok"]
+    assert any("right end is lifted off the support at rest" in w for w in res.summary["warnings"])

@@ -722,6 +722,88 @@ def measure_rest(feature: np.ndarray, drop_mask: np.ndarray | None = None,
 
 #: a strip found as a step of the support's upper edge (see :func:`shelf_rest`) stands at least this
 #: many px above the support's surface beside it ...
+#: a strip end at rest followed beyond the straight dark line (see extend_rest_ends): each step's centre
+#: within this many px of the end's tangent, and the whole extension at most this share of the line
+CURL_STEP_DEV_PX = 0.75
+CURL_MAX_SHARE = 0.5
+
+
+def extend_rest_ends(feature: np.ndarray, rest: StripState) -> tuple[StripState, tuple[int, int]]:
+    """The strip at rest followed beyond each end of its straight rest line, where it curls up.
+
+    A thin film seldom lies flat: an end lifted off the support curves away
+    from the straight line :func:`measure_rest` (and the support's step,
+    :func:`shelf_rest`) find, and the chain started short of the tip, which
+    the end search, along the end's tangent, does not follow (the grid's
+    flat scene with its last quarter curled up by 2-3 px at the tip: 10-15
+    px worst frame).  From each end the band is followed in 1 px steps
+    along the end's tangent (its direction over the last 5 steps): across
+    each step its upper edge (the half-way crossing of the strip's level,
+    going up from the band's peak near the step) places the centre half
+    the thickness below it.  A step is taken while the band's peak is at
+    least 0.6 of the level, the centre lies within ``CURL_STEP_DEV_PX`` of
+    the tangent, not below the rest line (the support), and in the image;
+    at most ``CURL_MAX_SHARE`` of the line's length is added.  Beyond a flat
+    end nothing is taken: there the upper edge found is the support's, a
+    thickness below the line, or none.
+
+    Returns
+    -------
+    (StripState, (n_left, n_right)): the rest with the nodes added (1 px
+    apart), and how many were added at each end (0, 0: ``rest`` itself).
+    """
+    nodes = rest.nodes
+    if nodes.shape[0] < 6:
+        return rest, (0, 0)
+    h, w = feature.shape
+    a, b = np.polyfit(nodes[:, 0], nodes[:, 1], 1)
+    half = 0.5 * rest.thickness
+    level = rest.level
+    u = np.arange(-(2 * half + 2.0), half + 4.0 + 1e-9, 0.25)
+    core_win = np.abs(u) <= half + 1.5
+    max_steps = int(CURL_MAX_SHARE * rest.length)
+    added = []
+    for side in (-1, 1):
+        pts = list(nodes[::-1][:6][::-1]) if side > 0 else list(nodes[:6][::-1])   # the end last
+        ext = []
+        for _ in range(max_steps):
+            back = np.asarray(pts[-6])
+            p = np.asarray(pts[-1])
+            t = p - back
+            t = t / max(float(np.hypot(*t)), 1e-9)
+            c = p + t
+            n_up = np.array([t[1], -t[0]]) if t[0] > 0 else np.array([-t[1], t[0]])   # towards -y
+            xs, ys = c[0] + u * n_up[0], c[1] + u * n_up[1]
+            if xs.min() < 1 or ys.min() < 1 or xs.max() > w - 2 or ys.max() > h - 2:
+                break
+            prof = sample(feature, xs, ys, fill=0.0)
+            j0 = int(np.flatnonzero(core_win)[np.argmax(prof[core_win])])
+            if prof[j0] < 0.6 * level:
+                break
+            below = np.flatnonzero(prof[j0:] < 0.5 * level)
+            if below.size == 0:
+                break
+            j = j0 + int(below[0])
+            f = (prof[j - 1] - 0.5 * level) / max(float(prof[j - 1] - prof[j]), 1e-9)
+            u_c = u[j - 1] + min(max(f, 0.0), 1.0) * (u[1] - u[0]) - half
+            if abs(u_c) > (CURL_STEP_DEV_PX if ext else half):
+                break   # (the first step: the straight line ends where the lift reaches the blur, ~1 px)
+            q = c + u_c * n_up
+            if q[1] > a * q[0] + b + 0.5:
+                break   # below the rest line: the support's edge beyond a flat end
+            pts.append(q)
+            ext.append(q)
+        added.append(ext)
+    if not added[0] and not added[1]:
+        return rest, (0, 0)
+    left = np.array(added[0][::-1]).reshape(-1, 2)
+    right = np.array(added[1]).reshape(-1, 2)
+    chain = np.vstack([left, nodes, right])
+    return StripState(nodes=chain, thickness=rest.thickness, level=rest.level,
+                      length=float(arc_length(chain)[-1]), thickness_clean=rest.thickness_clean), \
+        (len(added[0]), len(added[1]))
+
+
 SHELF_MIN_STEP_PX = 1.5
 #: ... and its top edge scatters about its line by at most this (px, robust sigma)
 SHELF_MAX_SCATTER_PX = 0.6

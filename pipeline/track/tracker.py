@@ -28,9 +28,9 @@ from pipeline.track.image import (CORRUPT_FRACTION, Linearizer, LocalRange, Stuc
                                   make_normalizer, overlay_bands, pixel_noise, sample)
 from pipeline.track.settings import TrackSettings
 from pipeline.track.strip import (MENISCUS_PX, REACQUIRE_WINDOWS, LOST_END_NODES, StripState, arc_length,
-                                  even_spacing, lost_end_nodes, measure_rest, mirrored_thickness, reacquire_end,
-                                  resample, resting_thickness, rows_across, shelf_rest, strip_over_mirror,
-                                  support_surface_beside, update_strip)
+                                  even_spacing, extend_rest_ends, lost_end_nodes, measure_rest, mirrored_thickness,
+                                  reacquire_end, resample, resting_thickness, rows_across, shelf_rest,
+                                  strip_over_mirror, support_surface_beside, update_strip)
 from pipeline.track.trajectory import fit_ballistic, impact_instant
 
 FRAME_COLUMNS = ["frame", "time_s", "phase", "drop_x_mm", "drop_z_mm", "drop_radius_mm", "contact_left_mm",
@@ -692,7 +692,14 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
     half = 0.5 * rest.thickness
     # noise of the feature map, from pixel-to-pixel differences of the first frame
     noise = pixel_noise(F0)
+    # the support's line: the straight rest line (an end curled up off the support is followed below)
     a_line, b_line = np.polyfit(rest.nodes[:, 0], rest.nodes[:, 1], 1)
+    rest, curled = extend_rest_ends(F0, rest)
+    for side, k in zip(("left", "right"), curled):
+        if k:
+            end = rest.nodes[0] if side == "left" else rest.nodes[-1]
+            warnings.append(f"the strip's {side} end is lifted off the support at rest: followed {k} px beyond the "
+                            f"straight part, its tip {a_line * end[0] + b_line - end[1]:.1f} px above the support's line")
 
     def face_row(x: float) -> float:
         return a_line * x + b_line - half
