@@ -315,6 +315,37 @@ def test_mouth_seed_lies_in_the_liquid_beyond_the_wet_zone():
     assert mouth_seed(np.zeros_like(F), nodes, face, s, (s[0], s[-1]), 0.5) is None
 
 
+def test_stuck_sensor_column_found_and_repaired_but_no_line_of_the_image():
+    """A sensor column stuck bright (or dark) through a rendered first frame (drop, strip, dust, 2 %
+    noise) is found and replaced by the mean of its neighbours, every other pixel left as it was;
+    the image's own vertical structures are not taken for one: a sharp step, a dark bar three
+    pixels wide, a column stuck over only half the frame, and the clean frames (the fold's too)
+    have none."""
+    from pipeline.bench.track import grid_point
+    from pipeline.synth import render_frames
+    from pipeline.track.image import StuckPixels
+    sc, op = grid_point("reflective + dust + vignetting", "fold-encapsulated", 3)
+    frames = list(render_frames(sc, op, seed=3))
+    clean = np.asarray(frames[0])     # the first frame, where the tracker looks for them
+    assert all(StuckPixels(np.asarray(f), op.full_scale).line_cols.size == 0 for f in frames[::10])
+    for value in (op.full_scale, 0):
+        bad = clean.copy()
+        bad[:, 250] = value
+        sp = StuckPixels(bad, op.full_scale)
+        assert sp.line_cols.tolist() == [250]
+        fixed = sp(bad)
+        assert np.array_equal(np.delete(fixed, 250, axis=1), np.delete(bad, 250, axis=1))
+        expect = 0.5 * (bad[:, 249].astype(float) + bad[:, 251])
+        assert np.max(np.abs(fixed[:, 250] - expect)) <= 1.0
+    scene = clean.copy()
+    scene[:, 60:] = np.minimum(scene[:, 60:].astype(int) + 40, op.full_scale).astype(scene.dtype)   # a step
+    scene[:, 120:123] = 0                                                                            # a bar
+    half = scene.copy()
+    half[: scene.shape[0] // 2, 300] = op.full_scale                                                  # half a column
+    assert StuckPixels(scene, op.full_scale).line_cols.size == 0
+    assert StuckPixels(half, op.full_scale).line_cols.size == 0
+
+
 def test_stuck_pixels_found_and_repaired_without_touching_the_image():
     """Hot pixels (saturated single pixels) scattered over a rendered frame (drop, strip, dust, 2 %
     noise): those that stand out of a flat neighbourhood are found, none elsewhere (the blurred edges

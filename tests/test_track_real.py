@@ -61,5 +61,6 @@ def test_real_optics_have_no_false_stuck_pixels(real_data):
     for name in ("ball_12bit.mraw", "cine_781.cine"):
         with open_recording(real_data / name) as rec:
             n, full = len(rec), (1 << rec.bit_depth) - 1
-            counts = [len(StuckPixels(rec.get_frame(k), full)) for k in (0, n // 3, 2 * n // 3, n - 1)]
-        assert counts == [0, 0, 0, 0], (name, counts)
+            found = [StuckPixels(rec.get_frame(k), full) for k in (0, n // 3, 2 * n // 3, n - 1)]
+        counts = [len(st) + st.line_cols.size for st in found]
+        assert counts == [0, 0, 0, 0], (name, counts)     # no pixel, and no sensor column either

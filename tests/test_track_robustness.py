@@ -663,6 +663,23 @@ def test_tone_curve_given_in_the_metadata(condition, preset, gamma):
     _assert_every_target(e)
 
 
+@pytest.mark.parametrize("value", ["saturated", "dead"])
+def test_stuck_sensor_column_through_the_contact_line(value):
+    """A sensor column stuck saturated or dead in every frame, through the wrapping fold's right contact
+    line (column 250): without its repair the strip was thrown 21 px off and the contact lines 49 px
+    RMS (saturated), or 6 px RMS (dead).  Found in the first frame, repaired in every frame and
+    warned about: every target is met."""
+    from pipeline.synth import render_frames
+    from pipeline.bench.track import track_synthetic
+    sc, op = grid_point("backlit", "fold-encapsulated", 3)
+    frames = list(render_frames(sc, op, seed=3))
+    for f in frames:
+        f[:, 250] = op.full_scale if value == "saturated" else 0
+    res, e = track_synthetic(sc, op, frames)
+    _assert_every_target(e)
+    assert any("stuck sensor column" in w and "column 250" in w for w in res.summary["warnings"])
+
+
 @pytest.mark.parametrize("preset", ["fold-encapsulated", "fold-closing"])
 def test_hot_pixels(preset):
     """300 saturated sensor pixels (0.4 % of a 384 x 192 frame) at fixed places in every frame: found

@@ -135,10 +135,13 @@ def overlay_bands(frame: np.ndarray, full_scale: float) -> tuple[int, int]:
 STUCK_SIGMAS = 8.0
 STUCK_MIN_FRACTION = 0.05
 STUCK_SPREAD = 2.0
+#: a sensor column departing from its neighbours along at least this share of its length is stuck
+STUCK_LINE_FRACTION = 0.9
 
 
 class StuckPixels:
-    """Single pixels brighter (hot) or darker (dead) than all 8 neighbours in a frame, and their repair.
+    """Single pixels brighter (hot) or darker (dead) than all 8 neighbours in a frame, and their repair;
+    also whole sensor columns stuck that way.
 
     Found in one raw frame: a pixel whose value departs from every one of its
     8 neighbours, the same way, by more than ``max(STUCK_SIGMAS`` noise,
@@ -147,10 +150,22 @@ class StuckPixels:
     defect is one, in every frame.  :meth:`__call__` replaces them in a frame
     by the median of their 8 neighbours.
 
+    A column of the sensor (read out through its own amplifier) stuck dark or bright departs from the
+    mean of the two columns beside it, the same way, by more than that
+    threshold along at least ``STUCK_LINE_FRACTION`` of its length (a
+    saturated column through the wrapping fold's contact line had thrown
+    the strip 21 px off, contact lines 49 px RMS; a dead one through it, 6
+    px RMS): an optical image has no line one pixel wide over the whole
+    frame (a step, sharp or blurred, departs from the mean of its two sides
+    by nothing).  It is replaced by that mean.  Rows are not looked at: a
+    strip a pixel thick across the frame would be one.
+
     Attributes
     ----------
     rows, cols : ndarray of int
         Their positions (empty when none).
+    line_cols : ndarray of int
+        Stuck columns (empty when none).
     """
 
     _OFFSETS = ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))
@@ -168,18 +183,46 @@ class StuckPixels:
         thr = np.maximum(thr, STUCK_SPREAD * (hi - lo))
         stuck = (f - hi > thr) | (lo - f > thr)
         stuck[0, :] = stuck[-1, :] = stuck[:, 0] = stuck[:, -1] = False   # (edge padding: not tested there)
+        self.line_cols = self._lines(f, max(STUCK_SIGMAS * sigma, STUCK_MIN_FRACTION * float(full_scale)))
+        stuck[:, self.line_cols] = False
         self.rows, self.cols = np.nonzero(stuck)
+
+    @staticmethod
+    def _lines(f: np.ndarray, thr: float) -> np.ndarray:
+        """Interior columns of ``f`` departing from the mean of their two neighbours, the same way, by
+        more than ``thr`` along ``STUCK_LINE_FRACTION`` of their length or more (and not next to another:
+        a line two or more pixels wide is not one column stuck)."""
+        if f.shape[1] < 3:
+            return np.zeros(0, int)
+        d = f[:, 1:-1] - 0.5 * (f[:, :-2] + f[:, 2:])
+        up = (d > thr).mean(axis=0) >= STUCK_LINE_FRACTION
+        down = (d < -thr).mean(axis=0) >= STUCK_LINE_FRACTION
+        line = up | down
+        # a stuck column's two neighbours depart the other way by half as much (the column is one of
+        # the two they are compared with): not lines of their own.  The edges of a bar a few pixels
+        # wide depart as much as the columns beside them, and stay paired
+        med = np.abs(np.median(d, axis=0))
+        keep = line.copy()
+        for i in np.flatnonzero(line):
+            for j in (i - 1, i + 1):
+                if 0 <= j < line.size and line[j] and up[j] != up[i] and med[j] < 0.75 * med[i]:
+                    keep[j] = False
+        alone = keep & ~np.r_[False, keep[:-1]] & ~np.r_[keep[1:], False]
+        return 1 + np.flatnonzero(alone)
 
     def __len__(self) -> int:
         return int(self.rows.size)
 
     def __call__(self, frame: np.ndarray) -> np.ndarray:
-        if self.rows.size == 0:
+        if self.rows.size == 0 and self.line_cols.size == 0:
             return frame
-        r, c = self.rows, self.cols
-        nb = np.stack([frame[r + dy, c + dx] for dy, dx in self._OFFSETS])
         out = frame.copy()
-        out[r, c] = np.median(nb, axis=0).astype(frame.dtype)
+        if self.rows.size:
+            r, c = self.rows, self.cols
+            nb = np.stack([frame[r + dy, c + dx] for dy, dx in self._OFFSETS])
+            out[r, c] = np.median(nb, axis=0).astype(frame.dtype)
+        for c in self.line_cols:
+            out[:, c] = (0.5 * (frame[:, c - 1].astype(np.float64) + frame[:, c + 1])).astype(frame.dtype)
         return out
 
 

@@ -676,6 +676,10 @@ def _track(frames, fps: float, strip_length_mm: float | None, mm_per_px: float |
         warnings.append(f"{len(stuck)} stuck pixel(s) (a single pixel brighter or darker than all 8 neighbours, "
                         f"first at row {int(stuck.rows[0])}, column {int(stuck.cols[0])}) replaced by their "
                         f"neighbours' median in every frame")
+    if stuck.line_cols.size:
+        warnings.append(f"{stuck.line_cols.size} stuck sensor column(s) (a column one pixel wide departing from "
+                        f"both its neighbours over the frame's height; first: column {int(stuck.line_cols[0])}) "
+                        f"replaced by the mean of their neighbours in every frame")
     lin = None if intensity_gamma in (None, 1.0) else Linearizer(full_scale, intensity_gamma)
 
     def prepare(img):
