@@ -140,6 +140,12 @@ def test_rest_ends_followed_where_the_strip_curls_up():
         assert np.hypot(out.nodes[-1, 0] - tx[-1], out.nodes[-1, 1] - ty[-1]) < 1.5
         d = np.min(np.hypot(out.nodes[:, None, 0] - fine[None, :, 0], out.nodes[:, None, 1] - fine[None, :, 1]), axis=1)
         assert d[-added[1]:].max() < 0.5
+        # the same frame mirrored left to right: the curled end is now the left one
+        w = F0.shape[1]
+        rest_m = measure_rest(np.ascontiguousarray(F0[:, ::-1]), thickness_hint=4.0)
+        out_m, added_m = extend_rest_ends(np.ascontiguousarray(F0[:, ::-1]), rest_m)
+        assert added_m[1] == 0 and abs(added_m[0] - added[1]) <= 2
+        assert np.hypot(out_m.nodes[0, 0] - (w - 1 - tx[-1]), out_m.nodes[0, 1] - ty[-1]) < 1.5
 
 
 @pytest.mark.parametrize("lift,seed", [(3.0, 3), (6.0, 3), (3.0, 7)])
