@@ -235,9 +235,9 @@ class Renderer:
         ys = self.y_support
         if reflective:
             snaps = [(d, s, d.mirrored(ys), s.mirrored(ys)) for d, s in snaps]
+        sats_m = [None if sat is None or not reflective else sat.mirrored(ys) for sat in sats]
         pts = [shape.points() for snap in snaps for shape in snap]
-        pts += [p for sat in sats if sat is not None
-                for p in ([sat.points()] + ([sat.mirrored(ys).points()] if reflective else []))]
+        pts += [sh.points() for sh in sats + sats_m if sh is not None]
         win = bbox(np.vstack(pts), self.shape, margin=3.0)
         out = self.static.copy()
         if win is None:
@@ -250,7 +250,7 @@ class Renderer:
         # painted as two layers, each shape on its side, then mixed by c_sup
         above_f = 1.0 - c_sup
         has_sup = op.support != "none"
-        for snap, sat in zip(snaps, sats):
+        for snap, sat, satm in zip(snaps, sats, sats_m):
             drop, strip = snap[0], snap[1]
             A = np.full(wshape, op.background_level)
             self._paint(A, drop.patch(wshape, offset), lambda w, drop=drop: self._drop_level(drop, w, offset),
@@ -266,8 +266,7 @@ class Renderer:
             if reflective:
                 ratio = op.reflectivity
                 dm, sm = snap[2], snap[3]
-                if sat is not None:
-                    satm = sat.mirrored(ys)
+                if satm is not None:
                     self._paint(band, satm.patch(wshape, offset),
                                 lambda w, satm=satm: self._drop_level(satm, w, offset, ratio, mirrored=True), c_sup)
                 self._paint(band, dm.patch(wshape, offset),

@@ -731,10 +731,8 @@ class Scenario:
         t, t_end = self.impact_time_s, (self.n_frames - 1) / self.fps
         while t <= t_end:
             cap = self.liquid(t, ds)
-            if cap is not None:
-                z = self.drop_center_mm(t)[1] + self.satellite_gap * self.drop_radius_mm
-                if z - r <= float(np.max(cap.arc(max_step=ds)[:, 1])):
-                    return t
+            if cap is not None and self._satellite_at(t)[1] - r <= float(np.max(cap.arc(max_step=ds)[:, 1])):
+                return t
             t += 0.25 / self.fps
         return math.inf
 
@@ -742,9 +740,13 @@ class Scenario:
         """The satellite droplet (x, z, r) at time t, mm; None without one, or once merged."""
         if self.satellite_radius <= 0 or t >= self.satellite_merge_s:
             return None
+        x, z = self._satellite_at(t)
+        return x, z, self.satellite_radius * self.drop_radius_mm
+
+    def _satellite_at(self, t: float) -> tuple[float, float]:
+        """The satellite's centre (x, z) on the drop's flight law, merged or not, mm."""
         c = self.drop_center_mm(t)
-        r = self.satellite_radius * self.drop_radius_mm
-        return float(c[0]), float(c[1] + self.satellite_gap * self.drop_radius_mm), r
+        return float(c[0]), float(c[1] + self.satellite_gap * self.drop_radius_mm)
 
     def surface_mm(self, t: float, s: np.ndarray) -> np.ndarray:
         """The strip's upper (wetted) surface, the centreline offset by +h/2 along q, (n, 2) mm."""

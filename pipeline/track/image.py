@@ -176,14 +176,14 @@ class StuckPixels:
         pad = np.pad(f, 1, mode="edge")
         nb = np.stack([pad[1 + dy:1 + dy + h, 1 + dx:1 + dx + w] for dy, dx in self._OFFSETS])
         sigma = pixel_noise(f)
-        thr = max(STUCK_SIGMAS * sigma, STUCK_MIN_FRACTION * float(full_scale))
+        base = max(STUCK_SIGMAS * sigma, STUCK_MIN_FRACTION * float(full_scale))
         hi, lo = nb.max(axis=0), nb.min(axis=0)
         # (and by more than STUCK_SPREAD x its neighbours' own spread: a sharp image's texture has
         # single-pixel peaks too, but not over a flat neighbourhood)
-        thr = np.maximum(thr, STUCK_SPREAD * (hi - lo))
+        thr = np.maximum(base, STUCK_SPREAD * (hi - lo))
         stuck = (f - hi > thr) | (lo - f > thr)
         stuck[0, :] = stuck[-1, :] = stuck[:, 0] = stuck[:, -1] = False   # (edge padding: not tested there)
-        self.line_cols = self._lines(f, max(STUCK_SIGMAS * sigma, STUCK_MIN_FRACTION * float(full_scale)))
+        self.line_cols = self._lines(f, base)
         stuck[:, self.line_cols] = False
         self.rows, self.cols = np.nonzero(stuck)
 

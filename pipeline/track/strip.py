@@ -773,19 +773,17 @@ def extend_rest_ends(feature: np.ndarray, rest: StripState) -> tuple[StripState,
             t = t / max(float(np.hypot(*t)), 1e-9)
             c = p + t
             n_up = np.array([t[1], -t[0]]) if t[0] > 0 else np.array([-t[1], t[0]])   # towards -y
-            xs, ys = c[0] + u * n_up[0], c[1] + u * n_up[1]
-            if xs.min() < 1 or ys.min() < 1 or xs.max() > w - 2 or ys.max() > h - 2:
+            ends = c + np.outer(u[[0, -1]], n_up)
+            if ends.min() < 1 or ends[:, 0].max() > w - 2 or ends[:, 1].max() > h - 2:
                 break
-            prof = sample(feature, xs, ys, fill=0.0)
-            j0 = int(np.flatnonzero(core_win)[np.argmax(prof[core_win])])
-            if prof[j0] < 0.6 * level:
+            prof = _normal_profiles(feature, c[None, :].astype(np.float64), n_up[None, :].astype(np.float64), u)
+            j0 = int(np.flatnonzero(core_win)[np.argmax(prof[0, core_win])])
+            if prof[0, j0] < 0.6 * level:
                 break
-            below = np.flatnonzero(prof[j0:] < 0.5 * level)
-            if below.size == 0:
+            jc = _first_crossing(prof, np.array([j0]), np.array([0.5 * level]), 1, np.array([u.size - 1]))[0]
+            if not np.isfinite(jc):
                 break
-            j = j0 + int(below[0])
-            f = (prof[j - 1] - 0.5 * level) / max(float(prof[j - 1] - prof[j]), 1e-9)
-            u_c = u[j - 1] + min(max(f, 0.0), 1.0) * (u[1] - u[0]) - half
+            u_c = u[0] + jc * (u[1] - u[0]) - half
             if abs(u_c) > (CURL_STEP_DEV_PX if ext else half):
                 break   # (the first step: the straight line ends where the lift reaches the blur, ~1 px)
             q = c + u_c * n_up
